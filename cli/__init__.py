@@ -1,0 +1,1 @@
+"""The ``hiatrack`` command line: thin click commands over :mod:`hiatrack`."""

@@ -1,0 +1,91 @@
+"""``hiatrack synth ...``: synthetic data with ground truth."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+
+@click.group(context_settings={"max_content_width": 100})
+def synth():
+    """Make synthetic captures and recordings with ground truth (they feed the
+    bundled fixtures, the tests and the experiments)."""
+
+
+def _size(ctx, param, value):
+    try:
+        w, h = (int(v) for v in value.lower().split("x"))
+    except ValueError:
+        raise click.BadParameter("expected WIDTHxHEIGHT, e.g. 640x480") from None
+    if w <= 0 or h <= 0:
+        raise click.BadParameter("width and height must be positive")
+    return w, h
+
+
+@synth.command("calibration", context_settings={"max_content_width": 100})
+@click.argument("out", type=click.Path(path_type=Path, file_okay=False))
+@click.option("--board", "board_type", type=click.Choice(["checkerboard", "charuco"]),
+              default="checkerboard", show_default=True, help="Calibration target.")
+@click.option("--columns", type=click.IntRange(min=2), default=None,
+              help="Checkerboard inner corners per row / ChArUco squares per row "
+                   "[default: 11 / 7].")
+@click.option("--rows", type=click.IntRange(min=2), default=None,
+              help="Checkerboard inner corners per column / ChArUco squares per column "
+                   "[default: 8 / 5].")
+@click.option("--square", type=click.FloatRange(min=0, min_open=True), default=None,
+              metavar="MM", help="Square side, mm [default: 70 / 120].")
+@click.option("--marker", type=click.FloatRange(min=0, min_open=True), default=None,
+              metavar="MM", help="ChArUco marker side, mm [default: 0.75 of the square].")
+@click.option("--dictionary", default="DICT_4X4_50", show_default=True,
+              help="ChArUco dictionary.")
+@click.option("--frames", type=click.IntRange(min=1), default=24, show_default=True,
+              help="Synchronized extrinsics frames (the board facing one or two cameras).")
+@click.option("--intrinsic-views", type=click.IntRange(min=0), default=14, show_default=True,
+              help="Close-up intrinsics views per camera (0: none).")
+@click.option("--floor-frame/--no-floor-frame", default=True, show_default=True,
+              help="Add a last extrinsics frame with the board lying on the floor.")
+@click.option("--cameras", type=click.IntRange(min=2), default=4, show_default=True,
+              help="Cameras, evenly around the room (4: FRONT, RIGHT, BACK, LEFT in its "
+                   "corners).")
+@click.option("--size", default="640x480", show_default=True, callback=_size,
+              help="Image size WIDTHxHEIGHT.")
+@click.option("--no-distortion", is_flag=True, help="Ideal lenses (no distortion).")
+@click.option("--noise", type=click.FloatRange(min=0), default=1.5, show_default=True,
+              help="Sensor noise, grey levels (standard deviation).")
+@click.option("--blur", type=click.FloatRange(min=0), default=0.6, show_default=True,
+              help="Optical blur, pixels (Gaussian sigma).")
+@click.option("--supersample", type=click.IntRange(min=1, max=8), default=3, show_default=True,
+              help="Samples per pixel side (anti-aliasing).")
+@click.option("--format", "image_format", type=click.Choice(["png", "jpg"]), default="png",
+              show_default=True, help="Image file format.")
+@click.option("--jpeg-quality", type=click.IntRange(50, 100), default=90, show_default=True,
+              help="JPEG quality with --format jpg.")
+@click.option("--seed", type=int, default=0, show_default=True,
+              help="Random seed: the same seed gives the same capture, bit for bit.")
+@click.option("--overwrite", is_flag=True, help="Replace OUT if it exists.")
+@click.pass_context
+def calibration(ctx, out, board_type, columns, rows, square, marker, dictionary, frames,
+                intrinsic_views, floor_frame, cameras, size, no_distortion, noise, blur,
+                supersample, image_format, jpeg_quality, seed, overwrite):
+    """Render a calibration capture of a virtual rig into OUT, with the true
+    calibration in OUT/ground_truth/.
+
+    The default rig is the dissertation's: 4 cameras in the corners of a 6 m
+    room facing its centre, fields of view of about 30 degrees, 640x480.
+    """
+    from hiatrack.actions.synth_calibration import make_capture, write_synthetic_capture
+
+    capture = make_capture(
+        board_type=board_type, columns=columns, rows=rows, square=square, marker=marker,
+        dictionary=dictionary, frames=frames, intrinsic_views=intrinsic_views,
+        floor_frame=floor_frame, cameras=cameras, size=size, distortion=not no_distortion,
+        noise=noise, blur=blur, supersample=supersample, seed=seed,
+        progress=ctx.obj["progress"])
+    write_synthetic_capture(out, capture, image_format=image_format, jpeg_quality=jpeg_quality,
+                            seed=seed, overwrite=overwrite)
+    if not ctx.obj["quiet"]:
+        n = sum(len(v) for v in capture.intrinsics.values()) + len(capture.extrinsics) * len(
+            capture.rig)
+        click.echo(f"{out}: {len(capture.rig)} cameras, {n} images, board "
+                   f"{capture.board.describe()}; truth in {out / 'ground_truth'}")

@@ -1,0 +1,224 @@
+"""``hiatrack calibrate``: load a capture, detect, calibrate, save.
+
+The action layer between the command line and the pure algorithms: it
+reads files (through :mod:`hiatrack.io`), shows progress, calls
+:func:`hiatrack.calibration.rig_calibration.calibrate_rig` and writes
+``calibration.toml``, ``calibration_report.json`` and the epipolar-check
+mosaics. Both output files are first written completely to temporary files
+and only then renamed into place, so a failed run leaves neither.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from hiatrack.errors import HiatrackError
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class CalibrateOptions:
+    """Options of :func:`run_calibrate` beyond the algorithm's config.
+
+    Attributes
+    ----------
+    report : Path or None
+        Report path; None: ``calibration_report.json`` beside the output.
+    epipolar_dir : Path or None
+        Write the epipolar-check mosaics there (and add the check to the
+        report).
+    epipolar_max_frames : int
+        At most this many mosaics (frames evenly spread); the distances in
+        the report use every eligible frame.
+    skip_bad_images : bool
+        Warn about and count unreadable images instead of stopping.
+    progress : bool
+        Show progress bars (on stderr).
+    """
+
+    report: Path | None = None
+    epipolar_dir: Path | None = None
+    epipolar_max_frames: int = 12
+    skip_bad_images: bool = False
+    progress: bool = True
+    command: str | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class CalibrateOutcome:
+    """What :func:`run_calibrate` did."""
+
+    result: object
+    report: dict
+    output: Path
+    report_path: Path
+    mosaics: list = field(default_factory=list)
+
+
+def detect_capture(layout, board, *, skip_bad_images=False, progress=True):
+    """Detect the board in every image of a capture.
+
+    Returns
+    -------
+    detections : CaptureDetections
+    skipped : list of (str, str)
+        Unreadable images (file, reason) when ``skip_bad_images``.
+    """
+    from tqdm import tqdm
+
+    from hiatrack.calibration.detect import detect_board
+    from hiatrack.calibration.rig_calibration import CaptureDetections
+    from hiatrack.io.frames import natural_key
+
+    skipped: list = []
+    sizes: dict = {}
+    counts: dict = {}
+    intrinsics: dict = {}
+    extrinsics: dict = {}
+    frame_keys: set = set()
+
+    def on_bad(label, message):
+        log.warning("skipping %s", message)
+        skipped.append((label, message.split(": ", 1)[-1]))
+
+    jobs = [("intrinsics", n, s) for n, s in layout.intrinsics.items()]
+    jobs += [("extrinsics", n, s) for n, s in layout.extrinsics.items()]
+    total = sum(len(s.paths) for _, _, s in jobs if s.video is None)
+    has_video = any(s.video is not None for _, _, s in jobs)
+    bar = tqdm(total=None if has_video else total, desc="detecting board", unit="img",
+               disable=not progress, leave=False)
+    try:
+        for part, name, source in jobs:
+            for key, label, img in source.iter_frames(grayscale=True, skip_bad=skip_bad_images,
+                                                      on_bad=on_bad):
+                h, w = img.shape[:2]
+                if name not in sizes:
+                    sizes[name] = (w, h)
+                elif sizes[name] != (w, h):
+                    raise HiatrackError(f"{label}: image is {w}x{h} but camera {name}'s other "
+                                        f"images are {sizes[name][0]}x{sizes[name][1]}")
+                counts[name] = counts.get(name, 0) + 1
+                det = detect_board(img, board)
+                if part == "extrinsics":
+                    frame_keys.add(key)
+                    if det is not None:
+                        extrinsics.setdefault(key, {})[name] = det
+                elif det is not None:
+                    intrinsics.setdefault(name, []).append((Path(label).name, det))
+                bar.update(1)
+    finally:
+        bar.close()
+    for name in layout.cameras:
+        if name not in sizes:
+            where = layout.extrinsics[name].location
+            raise HiatrackError(f"camera {name}: no readable image in {where}")
+    order = tuple(sorted(frame_keys, key=natural_key))
+    dets = CaptureDetections(layout.cameras, sizes, intrinsics, extrinsics, order, counts)
+    return dets, skipped
+
+
+def run_calibrate(capture: str | Path, output: str | Path, config, options: CalibrateOptions):
+    """Calibrate the capture folder ``capture`` into ``output``.
+
+    Parameters
+    ----------
+    capture : path
+        Capture folder (FORMATS.md).
+    output : path
+        ``calibration.toml`` to write.
+    config : CalibrationConfig
+    options : CalibrateOptions
+
+    Returns
+    -------
+    CalibrateOutcome
+    """
+    from hiatrack.calibration.rig_calibration import calibrate_rig
+    from hiatrack.io.atomic import atomic_path
+    from hiatrack.io.board_toml import read_board
+    from hiatrack.io.calibration_report import build_report, dumps_report
+    from hiatrack.io.calibration_toml import dumps_calibration
+    from hiatrack.io.capture import open_capture
+
+    output = Path(output)
+    report_path = Path(options.report) if options.report else output.with_name(
+        "calibration_report.json")
+    layout = open_capture(capture)
+    board = read_board(layout.board_file)
+    log.info("capture %s: %d cameras (%s), board: %s", layout.root, len(layout.cameras),
+             ", ".join(layout.cameras), board.describe())
+
+    t0 = time.perf_counter()
+    detections, skipped = detect_capture(layout, board, skip_bad_images=options.skip_bad_images,
+                                         progress=options.progress)
+    t1 = time.perf_counter()
+    result = calibrate_rig(detections, board, config)
+    t2 = time.perf_counter()
+    epipolar, mosaics = None, []
+    if options.epipolar_dir is not None:
+        epipolar, mosaics = _epipolar_check(layout, detections, result, options)
+    t3 = time.perf_counter()
+    timing = {"detection": t1 - t0, "optimization": t2 - t1, "epipolar_check": t3 - t2}
+    report = build_report(result, board, config, command=options.command, skipped=skipped,
+                          epipolar=epipolar, timing=timing)
+    # Write both files completely before either replaces anything.
+    with atomic_path(output) as tmp_cal, atomic_path(report_path) as tmp_rep:
+        tmp_cal.write_text(dumps_calibration(result.rig), encoding="utf-8")
+        tmp_rep.write_text(dumps_report(report), encoding="utf-8")
+    return CalibrateOutcome(result, report, output, report_path, mosaics)
+
+
+def _epipolar_check(layout, detections, result, options):
+    """Distances for every frame the reference camera shares with another
+    camera; mosaics for up to ``epipolar_max_frames`` of them."""
+    from hiatrack.calibration.epipolar import epipolar_frame, epipolar_mosaic
+    from hiatrack.io.frames import write_image
+
+    ref = result.reference
+    rig = result.rig
+    frames = []
+    for key in detections.frame_order:
+        seen = detections.extrinsics.get(key, {})
+        if ref in seen and len(seen) > 1:
+            frames.append(epipolar_frame(rig, ref, key, seen))
+    frames = [f for f in frames if f.distances_px]
+    out_dir = Path(options.epipolar_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    mosaics = []
+    if frames:
+        n = min(len(frames), max(options.epipolar_max_frames, 0))
+        chosen = sorted({int(i) for i in np.linspace(0, len(frames) - 1, n)}) if n else []
+        for i in chosen:
+            fr = frames[i]
+            images = {name: layout.extrinsics[name].read(fr.frame) for name in rig.names}
+            mosaic = epipolar_mosaic(images, rig, ref, fr, detections.extrinsics[fr.frame])
+            path = out_dir / f"epipolar_{fr.frame}.png"
+            write_image(path, mosaic)
+            mosaics.append(path)
+    else:
+        log.warning("epipolar check: the reference camera %s shares no frame with another camera",
+                    ref)
+    per_cam: dict = {}
+    for fr in frames:
+        for name, d in fr.distances_px.items():
+            per_cam.setdefault(name, []).append(d)
+    all_d = np.concatenate([np.concatenate(v) for v in per_cam.values()]) if per_cam else None
+    summary = {
+        "reference": ref,
+        "mean_distance_px": float(np.mean(all_d)) if all_d is not None else None,
+        "max_distance_px": float(np.max(all_d)) if all_d is not None else None,
+        "points": int(all_d.size) if all_d is not None else 0,
+        "frames": [fr.frame for fr in frames],
+        "cameras": {name: {"mean_distance_px": float(np.mean(np.concatenate(v))),
+                           "points": int(sum(len(x) for x in v))}
+                    for name, v in per_cam.items()},
+        "mosaics": [p.name for p in mosaics],
+        "measured_in": "undistorted pixels",
+    }
+    return summary, mosaics

@@ -1,0 +1,62 @@
+"""Reading TOML with errors that name the file (and line)."""
+
+from __future__ import annotations
+
+import numbers
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from hiatrack.errors import HiatrackError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+
+def load_toml(path: str | Path, what: str = "file") -> dict:
+    """Parse a TOML file; a missing file or a syntax error is a
+    :class:`HiatrackError` naming ``path``."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise HiatrackError(f"{path}: {what} not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise HiatrackError(f"{path}: cannot read {what}: {exc}") from None
+    return loads_toml(text, str(path))
+
+
+def loads_toml(text: str, source: str) -> dict:
+    """Parse TOML text; syntax errors name ``source``."""
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise HiatrackError(f"{source}: malformed TOML: {exc}") from None
+
+
+def format_value(value) -> str:
+    """A Python scalar or (nested) list as a TOML value; floats keep their
+    shortest round-trip repr, so written numbers read back bit for bit."""
+    if isinstance(value, (bool, np.bool_)):
+        return "true" if value else "false"
+    if isinstance(value, numbers.Integral):
+        return str(int(value))
+    if isinstance(value, numbers.Real):
+        value = float(value)
+        if value != value:
+            return "nan"
+        if value in (float("inf"), float("-inf")):
+            return "inf" if value > 0 else "-inf"
+        r = repr(value)
+        return r if any(c in r for c in ".en") else r + ".0"
+    if isinstance(value, str):
+        escaped = value.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n")
+        return f'"{escaped}"'
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(format_value(v) for v in value) + "]"
+    raise TypeError(f"cannot write {type(value).__name__} as TOML")
