@@ -119,7 +119,7 @@ class Camera:
         center = np.asarray(center, dtype=np.float64)
         z = np.asarray(target, dtype=np.float64) - center
         z /= np.linalg.norm(z)
-        x = np.cross(z, -np.asarray(up, dtype=np.float64))
+        x = np.cross(-np.asarray(up, dtype=np.float64), z)  # right = down x forward
         if np.linalg.norm(x) < 1e-9:
             raise HiatrackError(f"camera {name!r}: viewing direction is parallel to 'up'")
         x /= np.linalg.norm(x)

@@ -92,6 +92,162 @@ class BundleResult:
         return rms_of(self.residuals, mask)
 
 
+class BundleProblem:
+    """The least-squares problem of :func:`bundle_adjust`: parameter layout,
+    residuals and their sparse analytic Jacobian.
+
+    Parameters
+    ----------
+    cameras, view_R, view_t, observations, object_points, intrinsics, fixed_poses
+        As for :func:`bundle_adjust`.
+
+    Attributes
+    ----------
+    x0 : (n_params,) float64
+        The starting parameters: per camera its pose (Rodrigues vector,
+        translation; omitted when fixed) then its free intrinsics (see
+        :data:`INTRINSICS_MODES`), then per view its Rodrigues vector and
+        translation.
+    n_params, n_residuals : int
+    blocks : list of (k,) int arrays
+        Parameter indices of each camera and of each view.
+    """
+
+    def __init__(self, cameras, view_R, view_t, observations, object_points, *,
+                 intrinsics="full", fixed_poses=frozenset()):
+        import cv2
+
+        n_cam = len(cameras)
+        modes = [intrinsics] * n_cam if isinstance(intrinsics, str) else list(intrinsics)
+        if len(modes) != n_cam or any(m not in INTRINSICS_MODES for m in modes):
+            raise ValueError(f"intrinsics must be one of {INTRINSICS_MODES} per camera")
+        if not observations:
+            raise ValueError("bundle adjustment needs at least one observation")
+        self.cameras = list(cameras)
+        self.modes = modes
+        self.observations = list(observations)
+        self.object_points = np.asarray(object_points, dtype=np.float64)
+        view_R = np.asarray(view_R, dtype=np.float64)
+        self.n_view = len(view_R)
+        # Current values of every camera's full parameter set.
+        self._cam_r = np.array([c.rvec for c in cameras])
+        self._cam_t = np.array([c.t for c in cameras])
+        self._cam_k = np.array([[c.fx, c.fy, c.cx, c.cy] for c in cameras])
+        self._cam_d = np.array([_dist5(c.dist) for c in cameras])
+        view_r = np.array([cv2.Rodrigues(R)[0].ravel() for R in view_R]).reshape(-1, 3)
+        view_t = np.asarray(view_t, dtype=np.float64).reshape(-1, 3)
+
+        self.offsets = []
+        pos = 0
+        for c in range(n_cam):
+            pose = pos if c not in fixed_poses else None
+            pos += 6 if pose is not None else 0
+            intr = pos if _N_INTR[modes[c]] else None
+            pos += _N_INTR[modes[c]]
+            self.offsets.append((pose, intr))
+        self.view_offset = pos
+        self.n_params = pos + 6 * self.n_view
+        self.blocks = _parameter_blocks(self.offsets, modes, self.view_offset, self.n_view)
+
+        x0 = np.empty(self.n_params)
+        for c, (pose, intr) in enumerate(self.offsets):
+            if pose is not None:
+                x0[pose:pose + 3], x0[pose + 3:pose + 6] = self._cam_r[c], self._cam_t[c]
+            if intr is not None:
+                x0[intr:intr + _N_INTR[modes[c]]] = _intr_vector(modes[c], self._cam_k[c],
+                                                                 self._cam_d[c])
+        x0[self.view_offset:] = np.concatenate([view_r, view_t], axis=1).ravel()
+        self.x0 = x0
+
+        sizes = [len(o.ids) for o in self.observations]
+        self._row_start = np.concatenate([[0], np.cumsum(sizes)]).astype(int) * 2
+        self.n_residuals = int(self._row_start[-1])
+        rows_list, cols_list = [], []
+        for o, r0 in zip(self.observations, self._row_start[:-1]):
+            cols = _columns(o, self.offsets, modes, self.view_offset)
+            n = 2 * len(o.ids)
+            rows_list.append(np.repeat(np.arange(r0, r0 + n), len(cols)))
+            cols_list.append(np.tile(cols, n))
+        self._rows = np.concatenate(rows_list)
+        self._cols = np.concatenate(cols_list)
+        self._cache_key = None
+        self._cache = None
+
+    def unpack(self, x):
+        """Full parameter arrays from ``x``: camera Rodrigues vectors (C, 3),
+        translations (C, 3), (fx, fy, cx, cy) (C, 4), distortion (C, 5), view
+        Rodrigues vectors (V, 3), view translations (V, 3)."""
+        r, t = self._cam_r.copy(), self._cam_t.copy()
+        k, d = self._cam_k.copy(), self._cam_d.copy()
+        for c, (pose, intr) in enumerate(self.offsets):
+            if pose is not None:
+                r[c], t[c] = x[pose:pose + 3], x[pose + 3:pose + 6]
+            if intr is not None:
+                n = _N_INTR[self.modes[c]]
+                k[c], d[c] = _intr_from_vector(self.modes[c], x[intr:intr + n], self._cam_d[c])
+        v = x[self.view_offset:].reshape(self.n_view, 6)
+        return r, t, k, d, v[:, :3], v[:, 3:]
+
+    def evaluate(self, x):
+        """Residuals (n_residuals,) px (projected − observed, x then y per
+        corner) and their Jacobian, a sparse CSR (n_residuals, n_params)."""
+        import cv2
+        from scipy.sparse import csr_matrix
+
+        key = x.tobytes()
+        if key == self._cache_key:
+            return self._cache
+        r, t, k, d, vr, vt = self.unpack(x)
+        f = np.empty(self.n_residuals)
+        vals = []
+        for o, r0 in zip(self.observations, self._row_start[:-1]):
+            c, v = o.camera, o.view
+            (r3, t3, dr3dr1, dr3dt1, dr3dr2, dr3dt2,
+             dt3dr1, dt3dt1, dt3dr2, dt3dt2) = cv2.composeRT(vr[v], vt[v], r[c], t[c])
+            K = np.array([[k[c, 0], 0, k[c, 2]], [0, k[c, 1], k[c, 3]], [0, 0, 1.0]])
+            uv, J = cv2.projectPoints(self.object_points[o.ids], r3, t3, K, d[c])
+            n = 2 * len(o.ids)
+            f[r0:r0 + n] = (uv.reshape(-1, 2) - o.uv).ravel()
+            Jr, Jt = J[:, 0:3], J[:, 3:6]
+            blocks = []
+            pose, intr = self.offsets[c]
+            if pose is not None:
+                blocks.append(Jr @ dr3dr2 + Jt @ dt3dr2)
+                blocks.append(Jr @ dr3dt2 + Jt @ dt3dt2)
+            if intr is not None:
+                blocks.append(_intr_jacobian(self.modes[c], J))
+            blocks.append(Jr @ dr3dr1 + Jt @ dt3dr1)
+            blocks.append(Jr @ dr3dt1 + Jt @ dt3dt1)
+            vals.append(np.concatenate(blocks, axis=1).ravel())
+        J = csr_matrix((np.concatenate(vals), (self._rows, self._cols)),
+                       shape=(self.n_residuals, self.n_params))
+        self._cache_key, self._cache = key, (f, J)
+        return f, J
+
+    def residuals(self, x):
+        return self.evaluate(x)[0]
+
+    def jacobian(self, x):
+        return self.evaluate(x)[1]
+
+    def result(self, x, sol) -> BundleResult:
+        """A :class:`BundleResult` for parameters ``x``."""
+        import cv2
+
+        r, t, k, d, vr, vt = self.unpack(x)
+        f, _ = self.evaluate(x)
+        out_cams = []
+        for c, cam in enumerate(self.cameras):
+            K = np.array([[k[c, 0], 0, k[c, 2]], [0, k[c, 1], k[c, 3]], [0, 0, 1.0]])
+            dist = np.zeros(5) if self.modes[c] == "pinhole" else d[c]
+            out_cams.append(Camera.from_rvec(cam.name, K, dist, r[c], t[c], size=cam.size))
+        residuals = [f[r0:r0 + 2 * len(o.ids)].reshape(-1, 2)
+                     for o, r0 in zip(self.observations, self._row_start[:-1])]
+        view_R = np.array([cv2.Rodrigues(v)[0] for v in vr]).reshape(-1, 3, 3)
+        return BundleResult(out_cams, view_R, vt.copy(), residuals, bool(sol.status > 0),
+                            str(sol.message), int(sol.nfev))
+
+
 def bundle_adjust(
     cameras: list[Camera],
     view_R: np.ndarray,
@@ -139,149 +295,55 @@ def bundle_adjust(
     BundleResult
         ``success`` is False (not an exception) when the solver stopped on the
         evaluation limit.
+
+    Notes
+    -----
+    The solver is ``least_squares(method="trf", tr_solver="lsmr")`` on the
+    sparse Jacobian, after a change of variables ``x = x0 + P z`` with
+    ``P = L^-T``, ``L L^T = J^T J`` at ``x0``. LSMR then works on ``J P``,
+    whose columns are nearly orthonormal, and finds the Gauss-Newton step in
+    a few iterations; on ``J`` itself (diagonal scaling only) it needs
+    hundreds and the solver crawls, because bundle adjustment is badly
+    conditioned (focal length against depth, rotation against translation).
+    Above :data:`DENSE_PRECONDITIONER_MAX` parameters, ``P`` is the
+    block-diagonal part (per camera, per view) instead.
     """
-    import cv2
     from scipy.optimize import least_squares
-    from scipy.sparse import csr_matrix
 
     if loss not in LOSSES:
         raise ValueError(f"loss must be one of {LOSSES}")
-    n_cam = len(cameras)
-    modes = [intrinsics] * n_cam if isinstance(intrinsics, str) else list(intrinsics)
-    if len(modes) != n_cam or any(m not in INTRINSICS_MODES for m in modes):
-        raise ValueError(f"intrinsics must be one of {INTRINSICS_MODES} per camera")
-    object_points = np.asarray(object_points, dtype=np.float64)
-    view_R = np.asarray(view_R, dtype=np.float64)
-    view_t = np.asarray(view_t, dtype=np.float64)
-    n_view = len(view_R)
-
-    # Current values of every camera's full parameter set.
-    cam_r = np.array([c.rvec for c in cameras])
-    cam_t = np.array([c.t for c in cameras])
-    cam_k = np.array([[c.fx, c.fy, c.cx, c.cy] for c in cameras])
-    cam_d = np.array([_dist5(c.dist) for c in cameras])
-    view_r = np.array([cv2.Rodrigues(R)[0].ravel() for R in view_R]).reshape(-1, 3)
-
-    # Layout of the parameter vector.
-    offsets = []
-    pos = 0
-    for c in range(n_cam):
-        pose = pos if c not in fixed_poses else None
-        pos += 6 if pose is not None else 0
-        intr = pos if _N_INTR[modes[c]] else None
-        pos += _N_INTR[modes[c]]
-        offsets.append((pose, intr))
-    view_offset = pos
-    n_params = pos + 6 * n_view
-
-    def pack():
-        x = np.empty(n_params)
-        for c, (pose, intr) in enumerate(offsets):
-            if pose is not None:
-                x[pose:pose + 3], x[pose + 3:pose + 6] = cam_r[c], cam_t[c]
-            if intr is not None:
-                x[intr:intr + _N_INTR[modes[c]]] = _intr_vector(modes[c], cam_k[c], cam_d[c])
-        x[view_offset:] = np.concatenate([view_r, view_t], axis=1).ravel()
-        return x
-
-    def unpack(x):
-        r, t = cam_r.copy(), cam_t.copy()
-        k, d = cam_k.copy(), cam_d.copy()
-        for c, (pose, intr) in enumerate(offsets):
-            if pose is not None:
-                r[c], t[c] = x[pose:pose + 3], x[pose + 3:pose + 6]
-            if intr is not None:
-                k[c], d[c] = _intr_from_vector(modes[c], x[intr:intr + _N_INTR[modes[c]]], cam_d[c])
-        v = x[view_offset:].reshape(n_view, 6)
-        return r, t, k, d, v[:, :3], v[:, 3:]
-
-    # Sparsity structure (fixed) and row offsets.
-    sizes = [len(o.ids) for o in observations]
-    row_start = np.concatenate([[0], np.cumsum(sizes)]) * 2
-    n_res = int(row_start[-1])
-    rows_list, cols_list = [], []
-    for o, r0 in zip(observations, row_start[:-1]):
-        cols = _columns(o, offsets, modes, view_offset)
-        n = 2 * len(o.ids)
-        rows_list.append(np.repeat(np.arange(r0, r0 + n), len(cols)))
-        cols_list.append(np.tile(cols, n))
-    rows_all = np.concatenate(rows_list) if rows_list else np.zeros(0, int)
-    cols_all = np.concatenate(cols_list) if cols_list else np.zeros(0, int)
-
-    cache: dict = {}
-
-    def evaluate(x):
-        key = x.tobytes()
-        if cache.get("key") == key:
-            return cache["f"], cache["J"]
-        r, t, k, d, vr, vt = unpack(x)
-        f = np.empty(n_res)
-        vals = []
-        for o, r0 in zip(observations, row_start[:-1]):
-            c, v = o.camera, o.view
-            rv, tv = vr[v], vt[v]
-            r3, t3, dr3dr1, dr3dt1, dr3dr2, dr3dt2, dt3dr1, dt3dt1, dt3dr2, dt3dt2 = cv2.composeRT(
-                rv, tv, r[c], t[c])
-            K = np.array([[k[c, 0], 0, k[c, 2]], [0, k[c, 1], k[c, 3]], [0, 0, 1.0]])
-            uv, J = cv2.projectPoints(object_points[o.ids], r3, t3, K, d[c])
-            n = 2 * len(o.ids)
-            f[r0:r0 + n] = (uv.reshape(-1, 2) - o.uv).ravel()
-            Jr, Jt = J[:, 0:3], J[:, 3:6]
-            blocks = []
-            pose, intr = offsets[c]
-            if pose is not None:
-                blocks.append(Jr @ dr3dr2 + Jt @ dt3dr2)
-                blocks.append(Jr @ dr3dt2 + Jt @ dt3dt2)
-            if intr is not None:
-                blocks.append(_intr_jacobian(modes[c], J))
-            blocks.append(Jr @ dr3dr1 + Jt @ dt3dr1)
-            blocks.append(Jr @ dr3dt1 + Jt @ dt3dt1)
-            vals.append(np.concatenate(blocks, axis=1).ravel())
-        data = np.concatenate(vals) if vals else np.zeros(0)
-        J = csr_matrix((data, (rows_all, cols_all)), shape=(n_res, n_params))
-        cache.update(key=key, f=f, J=J)
-        return f, J
-
-    x0 = pack()
-    if n_res == 0:
-        raise ValueError("bundle adjustment needs at least one observation")
-    # Preconditioning: solve for z with x = x0 + P z, where P = L^-T and
-    # L L^T = J^T J at x0 (damped). LSMR, which scipy uses with sparse
-    # Jacobians, then works on J P, whose columns are nearly orthonormal, and
-    # finds the Gauss-Newton step in a few iterations. (On J itself, with
-    # only diagonal scaling, it needs hundreds: BA is badly conditioned.)
-    # Problems too large for a dense Cholesky factor use its block-diagonal
-    # part (each camera's and each view's parameters) instead.
-    J0 = evaluate(x0)[1]
-    blocks = _parameter_blocks(offsets, modes, view_offset, n_view)
-    precond = _preconditioner(J0, blocks, n_params)
-    sol = least_squares(
-        lambda z: evaluate(x0 + precond.apply(z))[0],
-        np.zeros(n_params),
-        jac=lambda z: precond.right_multiply(evaluate(x0 + precond.apply(z))[1]),
-        method="trf",
-        loss=loss,
-        f_scale=loss_scale_px,
-        tr_solver="lsmr",
-        tr_options={"atol": 1e-12, "btol": 1e-12},
-        ftol=tolerance,
-        xtol=tolerance,
-        gtol=tolerance,
-        max_nfev=max_evaluations,
-    )
-    sol.x = x0 + precond.apply(sol.x)
-    r, t, k, d, vr, vt = unpack(sol.x)
-    f, _ = evaluate(sol.x)
-    out_cams = []
-    for c, cam in enumerate(cameras):
-        K = np.array([[k[c, 0], 0, k[c, 2]], [0, k[c, 1], k[c, 3]], [0, 0, 1.0]])
-        dist = np.zeros(5) if modes[c] == "pinhole" else d[c]
-        out_cams.append(Camera.from_rvec(cam.name, K, dist, r[c], t[c], size=cam.size))
-    residuals = [f[r0:r0 + 2 * len(o.ids)].reshape(-1, 2)
-                 for o, r0 in zip(observations, row_start[:-1])]
-    view_R_out = np.array([cv2.Rodrigues(v)[0] for v in vr]).reshape(-1, 3, 3)
-    return BundleResult(out_cams, view_R_out, vt.copy(), residuals, bool(sol.status > 0),
-                        str(sol.message), int(sol.nfev))
+    problem = BundleProblem(cameras, view_R, view_t, observations, object_points,
+                            intrinsics=intrinsics, fixed_poses=fixed_poses)
+    x = problem.x0
+    used = 0
+    while True:
+        # The preconditioner is exact at x; far from it the solver slows
+        # down, so a round that has not converged after ROUND_EVALUATIONS
+        # restarts with a fresh one.
+        precond = _preconditioner(problem.jacobian(x), problem.blocks, problem.n_params)
+        budget = min(ROUND_EVALUATIONS, max_evaluations - used)
+        x_base = x
+        sol = least_squares(
+            lambda z, xb=x_base, pc=precond: problem.residuals(xb + pc.apply(z)),
+            np.zeros(problem.n_params),
+            jac=lambda z, xb=x_base, pc=precond: pc.right_multiply(
+                problem.jacobian(xb + pc.apply(z))),
+            method="trf",
+            loss=loss,
+            f_scale=loss_scale_px,
+            tr_solver="lsmr",
+            tr_options={"atol": 1e-12, "btol": 1e-12},
+            ftol=tolerance,
+            xtol=tolerance,
+            gtol=tolerance,
+            max_nfev=budget,
+        )
+        x = x_base + precond.apply(sol.x)
+        used += int(sol.nfev)
+        if sol.status > 0 or used >= max_evaluations:
+            break
+    sol.nfev = used
+    return problem.result(x, sol)
 
 
 def reprojection_residuals(cameras: list[Camera], view_R: np.ndarray, view_t: np.ndarray,
@@ -360,6 +422,9 @@ def _parameter_blocks(offsets, modes, view_offset, n_view) -> list:
     blocks += [np.arange(view_offset + 6 * v, view_offset + 6 * v + 6) for v in range(n_view)]
     return blocks
 
+
+#: Solver evaluations before the preconditioner is rebuilt.
+ROUND_EVALUATIONS = 20
 
 #: Largest parameter count for the dense Cholesky preconditioner
 #: (n^2 doubles: 4000 -> 128 MB).

@@ -239,9 +239,9 @@ def _frame_from_normal(normal: np.ndarray, up: np.ndarray, roll_rad: float) -> n
     -normal), x level and y pointing down as far as possible, then rolled
     in its plane."""
     z = -normal / np.linalg.norm(normal)
-    x = np.cross(normal, up)
+    x = np.cross(up, normal)  # to the right, seen from the side the normal points to
     if np.linalg.norm(x) < 1e-6:
-        x = np.cross(normal, [1.0, 0.0, 0.0])
+        x = np.cross([1.0, 0.0, 0.0], normal)
     x /= np.linalg.norm(x)
     y = np.cross(z, x)
     c, s = np.cos(roll_rad), np.sin(roll_rad)
