@@ -75,7 +75,10 @@ def calibration(ctx, out, board_type, columns, rows, square, marker, dictionary,
     room facing its centre, fields of view of about 30 degrees, 640x480.
     """
     from hiatrack.actions.synth_calibration import make_capture, write_synthetic_capture
+    from hiatrack.errors import HiatrackError
 
+    if out.exists() and not overwrite:  # before minutes of rendering
+        raise HiatrackError(f"{out}: already exists (use --overwrite to replace it)")
     capture = make_capture(
         board_type=board_type, columns=columns, rows=rows, square=square, marker=marker,
         dictionary=dictionary, frames=frames, intrinsic_views=intrinsic_views,

@@ -2,7 +2,9 @@
 
 Checkerboards: ``cv2.findChessboardCorners`` then ``cv2.cornerSubPix`` with
 a window sized to the squares in the image; the corner order is made
-canonical by the colour of the first square (see :mod:`.board`).
+canonical by the colour of the first square (see :mod:`.board`), and
+corners their neighbours do not predict (a refinement that slid along an
+edge) are dropped, so a checkerboard view may be partial too.
 ChArUco boards: ``cv2.aruco.CharucoDetector``; partial views (some markers
 hidden or outside the image) are kept when they hold enough corners.
 """
@@ -116,7 +118,81 @@ def _detect_checkerboard(gray: np.ndarray, board: Board):
     refined = refined.reshape(-1, 2).astype(np.float64)
     if _first_square_is_white(gray, refined.reshape(board.rows, board.columns, 2)):
         refined = refined[::-1].copy()
-    return BoardDetection(np.arange(board.n_corners), refined)
+    good = consistent_corners(refined.reshape(board.rows, board.columns, 2)).ravel()
+    if good.sum() < MIN_CORNERS:
+        return None
+    return BoardDetection(np.flatnonzero(good), refined[good])
+
+
+def consistent_corners(grid_px: np.ndarray, *, radius: int = 2, tolerance_px: float = 0.5,
+                       tolerance_rel: float = 0.05) -> np.ndarray:
+    """Flag corners that their neighbours do not predict.
+
+    Over a few squares the board's image is a homography (lens distortion
+    changes it only smoothly), so each corner is predicted from a
+    homography fitted to the good corners within ``radius`` grid steps
+    around it (itself left out). The worst corner further than
+    ``max(tolerance_px, tolerance_rel * spacing)`` from its prediction (a
+    refinement that slid along an edge, as happens on very oblique views)
+    is dropped, and the test repeats until every corner passes.
+
+    Parameters
+    ----------
+    grid_px : (rows, columns, 2) float
+        Corner positions, pixels, in board order.
+
+    Returns
+    -------
+    good : (rows, columns) bool
+    """
+    rows, cols, _ = grid_px.shape
+    good = np.ones((rows, cols), bool)
+    while True:
+        err = _prediction_errors(grid_px, good, radius)
+        worst = np.unravel_index(np.nanargmax(np.where(good, err, -np.inf)), err.shape)
+        if not good[worst] or not err[worst] > 0:
+            return good
+        spacing = _spacing(grid_px, good)
+        if err[worst] <= max(tolerance_px, tolerance_rel * spacing):
+            return good
+        good[worst] = False
+
+
+def _spacing(grid_px, good) -> float:
+    d = np.linalg.norm(np.diff(grid_px, axis=1), axis=2)
+    ok = good[:, 1:] & good[:, :-1]
+    return float(np.median(d[ok])) if ok.any() else 0.0
+
+
+def _prediction_errors(grid_px, good, radius) -> np.ndarray:
+    """Distance (px) of each corner from the homography (direct linear
+    transform, all corners at once) of its good neighbours; 0 where fewer
+    than six neighbours."""
+    rows, cols, _ = grid_px.shape
+    offs = np.array([(dj, di) for dj in range(-radius, radius + 1)
+                     for di in range(-radius, radius + 1) if (dj, di) != (0, 0)])
+    jj, ii = np.mgrid[0:rows, 0:cols]
+    nj = jj.reshape(-1, 1) + offs[:, 0]  # (N, M) neighbour rows
+    ni = ii.reshape(-1, 1) + offs[:, 1]
+    inside = (nj >= 0) & (nj < rows) & (ni >= 0) & (ni < cols)
+    njc, nic = np.clip(nj, 0, rows - 1), np.clip(ni, 0, cols - 1)
+    valid = inside & good[njc, nic]
+    spacing = max(_spacing(grid_px, good), 1e-6)
+    center = grid_px.reshape(-1, 1, 2)
+    uv = (grid_px[njc, nic] - center) / spacing  # (N, M, 2), normalized
+    x = offs[None, :, 1].astype(np.float64).repeat(len(uv), 0)
+    y = offs[None, :, 0].astype(np.float64).repeat(len(uv), 0)
+    u, v = uv[..., 0], uv[..., 1]
+    one, zero = np.ones_like(x), np.zeros_like(x)
+    r1 = np.stack([-x, -y, -one, zero, zero, zero, u * x, u * y, u], axis=-1)
+    r2 = np.stack([zero, zero, zero, -x, -y, -one, v * x, v * y, v], axis=-1)
+    A = np.concatenate([r1, r2], axis=1) * np.concatenate([valid, valid], axis=1)[..., None]
+    h = np.linalg.svd(A)[2][:, -1, :]  # (N, 9): null vector of each system
+    with np.errstate(divide="ignore", invalid="ignore"):
+        pred = h[:, [2, 5]] / h[:, 8:9]  # the homography at offset (0, 0)
+    err = np.linalg.norm(pred, axis=1) * spacing
+    err[(valid.sum(axis=1) < 6) | ~np.isfinite(err)] = 0.0
+    return err.reshape(rows, cols)
 
 
 def _first_square_is_white(gray: np.ndarray, grid: np.ndarray) -> bool:

@@ -65,7 +65,10 @@ def write_image(path: str | Path, image: np.ndarray, *, jpeg_quality: int = 95) 
         params = [cv2.IMWRITE_JPEG_QUALITY, int(jpeg_quality)]
     elif path.suffix.lower() == ".png":
         params = [cv2.IMWRITE_PNG_COMPRESSION, 3]
-    ok, buf = cv2.imencode(path.suffix, image, params)
+    try:
+        ok, buf = cv2.imencode(path.suffix, image, params)
+    except cv2.error:  # e.g. no encoder for the suffix
+        ok = False
     if not ok:
         raise HiatrackError(f"{path}: cannot encode image")
     write_bytes_atomic(path, buf.tobytes())

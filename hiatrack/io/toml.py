@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numbers
+import re
 import sys
 from pathlib import Path
 
@@ -54,6 +55,9 @@ def format_value(value) -> str:
         return r if any(c in r for c in ".en") else r + ".0"
     if isinstance(value, str):
         escaped = value.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n")
+        # TOML forbids raw control characters (other than tab) in a basic string
+        escaped = re.sub(r"[\x00-\x08\x0b-\x1f\x7f]", lambda m: f"\\u{ord(m.group()):04x}",
+                         escaped)
         return f'"{escaped}"'
     if isinstance(value, np.ndarray):
         value = value.tolist()

@@ -18,6 +18,8 @@ import numpy as np
 from hiatrack.calibration.board import Board
 from hiatrack.camera import Camera
 
+_CHUNK = 1 << 16
+
 
 @dataclass(frozen=True, eq=False)
 class BoardPattern:
@@ -226,25 +228,32 @@ def render_board(
     bx0, by0, bx1, by1 = box
     rays = rays_xy[by0 * ss:by1 * ss, bx0 * ss:bx1 * ss].reshape(-1, 2)
     n = R[:, 2]  # board z axis in the camera frame
-    denom = rays @ n[:2] + n[2]
     tn = t @ n
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s = tn / denom
-    hit = np.isfinite(s) & (s > 0)
-    d = rays[hit]
-    pts = np.concatenate([d * s[hit, None], s[hit, None]], axis=1) - t
-    xy_board = pts @ R[:, :2]  # R^T (p - t), first two coordinates
-    value = pattern_value(pattern, xy_board)
-    on_board = np.isfinite(value)
     front = tn > 0  # camera on the board's -z side sees the printed side
     shade = 0.6 + 0.4 * abs(tn) / np.linalg.norm(t)
     bg = image[by0:by1, bx0:bx1]
     samples = np.repeat(np.repeat(bg, ss, axis=0), ss, axis=1).reshape(-1)
-    idx = np.flatnonzero(hit)[on_board]
-    if front:
-        samples[idx] = shade * (black + (white - black) * value[on_board])
-    else:
-        samples[idx] = shade * back
+    # Chunks of samples keep the temporaries in cache.
+    for c0 in range(0, len(rays), _CHUNK):
+        d = rays[c0:c0 + _CHUNK]
+        denom = d @ n[:2] + n[2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            depth = tn / denom
+        hit = np.flatnonzero(np.isfinite(depth) & (depth > 0))
+        if not len(hit):
+            continue
+        dh, sh = d[hit], depth[hit]
+        # Board coordinates R^T (p - t) of the hit point p = depth * (x, y, 1).
+        px, py, pz = dh[:, 0] * sh - t[0], dh[:, 1] * sh - t[1], sh - t[2]
+        xy_board = np.stack([px * R[0, 0] + py * R[1, 0] + pz * R[2, 0],
+                             px * R[0, 1] + py * R[1, 1] + pz * R[2, 1]], axis=1)
+        value = pattern_value(pattern, xy_board)
+        on_board = np.isfinite(value)
+        idx = c0 + hit[on_board]
+        if front:
+            samples[idx] = shade * (black + (white - black) * value[on_board])
+        else:
+            samples[idx] = shade * back
     hh, ww = by1 - by0, bx1 - bx0
     image[by0:by1, bx0:bx1] = samples.reshape(hh, ss, ww, ss).mean(axis=(1, 3))
     return image

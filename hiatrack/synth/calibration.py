@@ -17,6 +17,7 @@ noise. As in the dissertation (§3.7, Figure 3.8):
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -190,6 +191,25 @@ def synthesize_capture(rig: CameraRig, board: Board, spec: CaptureSpec,
 
     intrinsics = {cam.name: [(stem, shoot(cam, f"intrinsics/{cam.name}/{stem}"))
                              for stem in plan.intrinsics[cam.name]] for cam in rig}
+    poses = dict(plan.board_poses)
+    if plan.floor_frame is not None:
+        # So oblique a view is not always detectable: draw again until the
+        # first camera's detector finds the board (what a user would do).
+        from hiatrack.calibration.detect import detect_board
+
+        key = f"extrinsics/{plan.floor_frame}"
+        for _ in range(50):
+            R_bw, t_bw = poses[key]
+            cam = rig.cameras[0]
+            R_bc, t_bc = compose(cam.R, cam.t, R_bw, t_bw)
+            trial = render_board(cam, rays[cam.name], pattern, R_bc, t_bc,
+                                 backgrounds[cam.name], ss=ss)
+            if detect_board(_finish(trial, spec, np.random.default_rng(0)), board) is not None:
+                break
+            poses[key] = _floor_pose(rig, board, pattern, rng)
+        else:
+            raise RuntimeError("could not place a detectable floor board")
+        plan = dataclasses.replace(plan, board_poses=poses)
     extrinsics = [(stem, {cam.name: shoot(cam, f"extrinsics/{stem}") for cam in rig})
                   for stem in plan.extrinsics]
     return SyntheticCapture(rig, board, intrinsics, extrinsics, plan.board_poses,
@@ -321,23 +341,25 @@ def _intrinsic_pose(cam: Camera, board, pattern, spec: CaptureSpec, rng):
 
 
 def _floor_pose(rig: CameraRig, board, pattern, rng):
-    """The board flat on the floor, printed side up, near the room centre
-    (where the floor enters the first camera's view), turned to face it."""
+    """The board flat on the floor, printed side up, just beyond the room
+    centre seen from the first camera (with lenses of 30 degrees looking at
+    the middle of the room, that is where the floor enters the view; nearer
+    it is below the image, farther it is too oblique to detect)."""
     cam = rig.cameras[0]
     toward = np.array([cam.center[0], cam.center[1], 0.0])
     horiz = toward / np.linalg.norm(toward)
     for _ in range(2000):
-        dist = rng.uniform(-0.2, 0.1) * np.linalg.norm(toward)
+        dist = rng.uniform(-0.22, -0.08) * np.linalg.norm(toward)
         p = horiz * dist
         # Board z = -Z (printed side up); its x axis across the camera's view.
         x = np.cross([0.0, 0.0, 1.0], horiz)
-        yaw = np.radians(rng.uniform(-20, 20))
+        yaw = np.radians(rng.uniform(-8, 8))
         x = _rotate(x, np.array([0.0, 0, 1]), yaw)
         z = np.array([0.0, 0.0, -1.0])
         y = np.cross(z, x)
         R_bw = np.stack([x, y, z], axis=1)
         t_bw = p - R_bw @ _board_center(board)
-        if fully_visible(cam, pattern, R_bw, t_bw, max_angle_deg=72.0):
+        if fully_visible(cam, pattern, R_bw, t_bw, max_angle_deg=68.0):
             return R_bw, t_bw
     raise RuntimeError(f"could not place the floor board in view of {cam.name}")
 

@@ -31,7 +31,7 @@ def _scene(rng, *, n_views=6, distortion=True, noise=0.0):
     center = np.array([175.0, 100.0, 0.0])
     for v in range(n_views):
         tilt = rodrigues_to_matrix(rng.uniform(-0.5, 0.5, 3))
-        R = tilt @ rodrigues_to_matrix(np.array([np.pi, 0.0, 0.0]))  # printed side to A
+        R = tilt  # board axes along the camera's: printed side towards A
         p = np.array([rng.uniform(-120, 120), rng.uniform(-80, 80), rng.uniform(1300, 1700)])
         t = p - R @ center
         view_R.append(R)
