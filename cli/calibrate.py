@@ -40,12 +40,15 @@ import click
                    "report.")
 @click.option("--epipolar-max-frames", type=click.IntRange(min=0), default=12, show_default=True,
               help="At most this many mosaics (the distances use every frame).")
+@click.option("-j", "--jobs", type=click.IntRange(min=0), default=0, show_default=True,
+              help="Processes for the board detection (0: one per CPU).")
 @click.option("--skip-bad-images", is_flag=True,
               help="Warn about unreadable images and count them in the report instead of "
                    "stopping.")
 @click.pass_context
 def calibrate(ctx, capture, output, report, reference, floor_frame, no_distortion, fit_k3, loss,
-              loss_scale, max_evaluations, epipolar_dir, epipolar_max_frames, skip_bad_images):
+              loss_scale, max_evaluations, epipolar_dir, epipolar_max_frames, jobs,
+              skip_bad_images):
     """Calibrate every camera of a rig from images of a board (§3.7).
 
     CAPTURE holds board.toml, optional intrinsics/<camera>/ images (the board
@@ -73,7 +76,7 @@ def calibrate(ctx, capture, output, report, reference, floor_frame, no_distortio
     options = CalibrateOptions(report=report, epipolar_dir=epipolar_dir,
                                epipolar_max_frames=epipolar_max_frames,
                                skip_bad_images=skip_bad_images, progress=ctx.obj["progress"],
-                               command=current_command())
+                               command=current_command(), jobs=jobs)
     outcome = run_calibrate(capture, output, config, options)
     if not ctx.obj["quiet"]:
         click.echo(format_summary(outcome))

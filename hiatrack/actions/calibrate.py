@@ -11,6 +11,7 @@ and only then renamed into place, so a failed run leaves neither.
 from __future__ import annotations
 
 import logging
+import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -40,6 +41,8 @@ class CalibrateOptions:
         Warn about and count unreadable images instead of stopping.
     progress : bool
         Show progress bars (on stderr).
+    jobs : int
+        Processes for the board detection; 0: one per CPU.
     """
 
     report: Path | None = None
@@ -48,6 +51,7 @@ class CalibrateOptions:
     skip_bad_images: bool = False
     progress: bool = True
     command: str | None = None
+    jobs: int = 1
 
 
 @dataclass(frozen=True, eq=False)
@@ -61,8 +65,64 @@ class CalibrateOutcome:
     mosaics: list = field(default_factory=list)
 
 
-def detect_capture(layout, board, *, skip_bad_images=False, progress=True):
+def _detect_file(args):
+    """Worker: read one image and detect the board (for the process pool).
+    Returns (size, detection or None, error message or None)."""
+    from hiatrack.calibration.detect import detect_board
+    from hiatrack.io.frames import read_image
+
+    path, board = args
+    try:
+        img = read_image(path, grayscale=True)
+    except HiatrackError as exc:
+        return None, None, str(exc)
+    return (img.shape[1], img.shape[0]), detect_board(img, board), None
+
+
+def _frames(layout, board, *, skip_bad_images, on_bad, jobs):
+    """Yield (part, camera, key, label, size, detection) for every image of
+    the capture, in order; detection runs in ``jobs`` processes when the
+    cameras are image folders."""
+    from hiatrack.calibration.detect import detect_board
+
+    parts = [("intrinsics", n, s) for n, s in layout.intrinsics.items()]
+    parts += [("extrinsics", n, s) for n, s in layout.extrinsics.items()]
+    if jobs > 1 and all(s.video is None for _, _, s in parts):
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        items = [(part, name, p) for part, name, s in parts for p in s.paths]
+        ctx = multiprocessing.get_context("fork" if "fork" in
+                                          multiprocessing.get_all_start_methods() else None)
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+            results = pool.map(_detect_file, [(p, board) for _, _, p in items], chunksize=4)
+            for (part, name, path), (size, det, error) in zip(items, results):
+                if error is not None:
+                    if not skip_bad_images:
+                        raise HiatrackError(error)
+                    on_bad(str(path), error)
+                    continue
+                yield part, name, path.stem, str(path), size, det
+        return
+    for part, name, source in parts:
+        for key, label, img in source.iter_frames(grayscale=True, skip_bad=skip_bad_images,
+                                                  on_bad=on_bad):
+            yield part, name, key, label, (img.shape[1], img.shape[0]), detect_board(img, board)
+
+
+def detect_capture(layout, board, *, skip_bad_images=False, progress=True, jobs=1):
     """Detect the board in every image of a capture.
+
+    Parameters
+    ----------
+    layout : CaptureLayout
+    board : Board
+    skip_bad_images : bool
+        Count unreadable images instead of stopping at the first.
+    progress : bool
+        Progress bar on stderr.
+    jobs : int
+        Worker processes for the detection (image folders only).
 
     Returns
     -------
@@ -72,7 +132,6 @@ def detect_capture(layout, board, *, skip_bad_images=False, progress=True):
     """
     from tqdm import tqdm
 
-    from hiatrack.calibration.detect import detect_board
     from hiatrack.calibration.rig_calibration import CaptureDetections
     from hiatrack.io.frames import natural_key
 
@@ -87,33 +146,26 @@ def detect_capture(layout, board, *, skip_bad_images=False, progress=True):
         log.warning("skipping %s", message)
         skipped.append((label, message.split(": ", 1)[-1]))
 
-    jobs = [("intrinsics", n, s) for n, s in layout.intrinsics.items()]
-    jobs += [("extrinsics", n, s) for n, s in layout.extrinsics.items()]
-    total = sum(len(s.paths) for _, _, s in jobs if s.video is None)
-    has_video = any(s.video is not None for _, _, s in jobs)
-    bar = tqdm(total=None if has_video else total, desc="detecting board", unit="img",
-               disable=not progress, leave=False)
-    try:
-        for part, name, source in jobs:
-            for key, label, img in source.iter_frames(grayscale=True, skip_bad=skip_bad_images,
-                                                      on_bad=on_bad):
-                h, w = img.shape[:2]
-                if name not in sizes:
-                    sizes[name] = (w, h)
-                elif sizes[name] != (w, h):
-                    raise HiatrackError(f"{label}: image is {w}x{h} but camera {name}'s other "
-                                        f"images are {sizes[name][0]}x{sizes[name][1]}")
-                counts[name] = counts.get(name, 0) + 1
-                det = detect_board(img, board)
-                if part == "extrinsics":
-                    frame_keys.add(key)
-                    if det is not None:
-                        extrinsics.setdefault(key, {})[name] = det
-                elif det is not None:
-                    intrinsics.setdefault(name, []).append((Path(label).name, det))
-                bar.update(1)
-    finally:
-        bar.close()
+    sources = list(layout.intrinsics.values()) + list(layout.extrinsics.values())
+    has_video = any(s.video is not None for s in sources)
+    total = None if has_video else sum(len(s.paths) for s in sources)
+    with tqdm(total=total, desc="detecting board", unit="img", disable=not progress,
+              leave=False) as bar:
+        for part, name, key, label, (w, h), det in _frames(
+                layout, board, skip_bad_images=skip_bad_images, on_bad=on_bad, jobs=jobs):
+            if name not in sizes:
+                sizes[name] = (w, h)
+            elif sizes[name] != (w, h):
+                raise HiatrackError(f"{label}: image is {w}x{h} but camera {name}'s other "
+                                    f"images are {sizes[name][0]}x{sizes[name][1]}")
+            counts[name] = counts.get(name, 0) + 1
+            if part == "extrinsics":
+                frame_keys.add(key)
+                if det is not None:
+                    extrinsics.setdefault(key, {})[name] = det
+            elif det is not None:
+                intrinsics.setdefault(name, []).append((Path(label).name, det))
+            bar.update(1)
     for name in layout.cameras:
         if name not in sizes:
             where = layout.extrinsics[name].location
@@ -155,8 +207,9 @@ def run_calibrate(capture: str | Path, output: str | Path, config, options: Cali
              ", ".join(layout.cameras), board.describe())
 
     t0 = time.perf_counter()
+    jobs = options.jobs if options.jobs > 0 else (os.cpu_count() or 1)
     detections, skipped = detect_capture(layout, board, skip_bad_images=options.skip_bad_images,
-                                         progress=options.progress)
+                                         progress=options.progress, jobs=jobs)
     t1 = time.perf_counter()
     result = calibrate_rig(detections, board, config)
     t2 = time.perf_counter()

@@ -187,7 +187,9 @@ def _prediction_errors(grid_px, good, radius) -> np.ndarray:
     r1 = np.stack([-x, -y, -one, zero, zero, zero, u * x, u * y, u], axis=-1)
     r2 = np.stack([zero, zero, zero, -x, -y, -one, v * x, v * y, v], axis=-1)
     A = np.concatenate([r1, r2], axis=1) * np.concatenate([valid, valid], axis=1)[..., None]
-    h = np.linalg.svd(A)[2][:, -1, :]  # (N, 9): null vector of each system
+    # Null vector of each system: eigenvector of A^T A with the least
+    # eigenvalue (coordinates are normalized, so the squaring is harmless).
+    h = np.linalg.eigh(np.einsum("nki,nkj->nij", A, A))[1][:, :, 0]  # (N, 9)
     with np.errstate(divide="ignore", invalid="ignore"):
         pred = h[:, [2, 5]] / h[:, 8:9]  # the homography at offset (0, 0)
     err = np.linalg.norm(pred, axis=1) * spacing

@@ -129,3 +129,23 @@ def test_floor_frame_and_pinhole_runs(tmp_path, calib_fixture, estimate_and_trut
     assert report["intrinsics_model"] == "pinhole"
     # the lenses do distort: without modelling it the fit is clearly worse
     assert report["rms_px"] > 1.2 * estimate_and_truth[2]["rms_px"]
+
+
+def test_parallel_detection_equals_serial(fixture_detections, calib_fixture):
+    from hiatrack.actions.calibrate import detect_capture
+    from hiatrack.io.capture import open_capture
+
+    serial, board = fixture_detections
+    parallel, skipped = detect_capture(open_capture(calib_fixture), board, progress=False, jobs=2)
+    assert not skipped
+    assert parallel.frame_order == serial.frame_order
+    assert parallel.images == serial.images
+    for name, views in serial.intrinsics.items():
+        assert [f for f, _ in views] == [f for f, _ in parallel.intrinsics[name]]
+        for (_, a), (_, b) in zip(views, parallel.intrinsics[name]):
+            np.testing.assert_array_equal(a.ids, b.ids)
+            np.testing.assert_array_equal(a.corners_px, b.corners_px)
+    for key, seen in serial.extrinsics.items():
+        assert sorted(seen) == sorted(parallel.extrinsics[key])
+        for name, det in seen.items():
+            np.testing.assert_array_equal(det.corners_px, parallel.extrinsics[key][name].corners_px)
