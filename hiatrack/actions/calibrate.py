@@ -149,8 +149,9 @@ def detect_capture(layout, board, *, skip_bad_images=False, progress=True, jobs=
     sources = list(layout.intrinsics.values()) + list(layout.extrinsics.values())
     has_video = any(s.video is not None for s in sources)
     total = None if has_video else sum(len(s.paths) for s in sources)
-    with tqdm(total=total, desc="detecting board", unit="img", disable=not progress,
-              leave=False) as bar:
+    # disable=None: tqdm draws the bar only on a terminal, not into logs.
+    with tqdm(total=total, desc="detecting board", unit="img",
+              disable=None if progress else True, leave=False) as bar:
         for part, name, key, label, (w, h), det in _frames(
                 layout, board, skip_bad_images=skip_bad_images, on_bad=on_bad, jobs=jobs):
             if name not in sizes:

@@ -58,7 +58,8 @@ def make_capture(*, board_type="checkerboard", columns=None, rows=None, square=N
                        floor_frame=floor_frame, noise_sigma=noise, blur_sigma=blur,
                        supersample=supersample)
     total = cameras * (intrinsic_views + frames + int(floor_frame))
-    with tqdm(total=total, desc="rendering", unit="img", disable=not progress, leave=False) as bar:
+    with tqdm(total=total, desc="rendering", unit="img", disable=None if progress else True,
+              leave=False) as bar:
         try:
             return synthesize_capture(rig, board, spec, rng, on_image=lambda: bar.update(1))
         except RuntimeError as exc:  # a pose could not be placed in view

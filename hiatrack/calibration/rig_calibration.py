@@ -334,8 +334,8 @@ def calibrate_rig(detections: CaptureDetections, board: Board,
     for name in names:
         i = index[name]
         mask = [o.camera == i for o in observations]
-        n_intr = sum(1 for o, k in zip(observations, [view_keys[o.view] for o in observations])
-                     if o.camera == i and k.startswith("intrinsics/"))
+        n_intr = sum(1 for o in observations
+                     if o.camera == i and view_keys[o.view].startswith("intrinsics/"))
         cam_stats[name] = CameraStats(
             rms_px=result.rms(mask),
             views=int(sum(mask)),
