@@ -15,24 +15,17 @@ import numpy as np
 
 def main() -> int:
     from hiatrack.calibration.board import Board
-    from hiatrack.calibration.detect import BoardDetection
-    from hiatrack.calibration.rig_calibration import (
-        CalibrationConfig,
-        CaptureDetections,
-        calibrate_rig,
-    )
+    from hiatrack.calibration.rig_calibration import CalibrationConfig, calibrate_rig
     from hiatrack.geometry import rotation_angle_deg
-    from hiatrack.synth.board_render import board_pattern
     from hiatrack.synth.calibration import (
         CaptureSpec,
-        fully_visible,
         plan_capture,
+        simulated_detections,
         truth_in_reference_frame,
     )
     from hiatrack.synth.rig import corner_rig
 
     board = Board("checkerboard", 11, 8, 70.0)
-    pattern = board_pattern(board)
     spec = CaptureSpec(floor_frame=False)  # the fixture's design
     seeds = range(3)
     print(f"{'noise px':>8} {'focal %':>8} {'pp px':>7} {'centre mm':>10} {'rot deg':>8} "
@@ -44,20 +37,7 @@ def main() -> int:
             rig = corner_rig(rng=rng)
             plan = plan_capture(rig, board, spec, rng)
 
-            def det(cam, key, rng=rng, plan=plan, sigma=sigma):
-                R, t = plan.board_poses[key]
-                if not fully_visible(cam, pattern, R, t):
-                    return None
-                uv = cam.project(board.object_points @ R.T + t)
-                return BoardDetection(np.arange(len(uv)), uv + rng.normal(0, sigma, uv.shape))
-
-            intr = {c.name: [(s, d) for s in plan.intrinsics[c.name]
-                             if (d := det(c, f"intrinsics/{c.name}/{s}")) is not None]
-                    for c in rig}
-            extr = {s: {c.name: d for c in rig if (d := det(c, f"extrinsics/{s}")) is not None}
-                    for s in plan.extrinsics}
-            dets = CaptureDetections(tuple(sorted(rig.names)), {c.name: c.size for c in rig},
-                                     intr, extr, tuple(plan.extrinsics))
+            dets = simulated_detections(rig, board, plan, sigma_px=sigma, rng=rng)
             res = calibrate_rig(dets, board, CalibrationConfig(intrinsics_model="fix_k3"))
             truth = truth_in_reference_frame(rig, res.reference)
             for cam in res.rig:

@@ -385,3 +385,53 @@ def _finish(img: np.ndarray, spec: CaptureSpec, rng) -> np.ndarray:
     if spec.noise_sigma > 0:
         img = img + rng.normal(0.0, spec.noise_sigma, img.shape)
     return np.clip(np.round(img), 0, 255).astype(np.uint8)
+
+
+def simulated_detections(rig: CameraRig, board: Board, plan: CapturePlan, *, sigma_px: float,
+                         rng: np.random.Generator, drop=()):
+    """Detections of a planned capture without rendering: the true corner
+    projections of every view in which the whole board is visible, plus
+    Gaussian noise of ``sigma_px`` per coordinate (for experiments and tests
+    of the calibration alone).
+
+    Parameters
+    ----------
+    rig, board, plan
+        As for :func:`plan_capture` and its result.
+    sigma_px : float
+        Noise per coordinate, px.
+    rng : numpy.random.Generator
+    drop : iterable of (str, str)
+        ``(camera, view-key prefix)`` pairs whose detections are left out
+        (``("LEFT", "")``: every view of LEFT).
+
+    Returns
+    -------
+    CaptureDetections
+        Cameras in natural name order; intrinsics file names ``<stem>.png``.
+    """
+    from hiatrack.calibration.detect import BoardDetection
+    from hiatrack.calibration.rig_calibration import CaptureDetections
+    from hiatrack.io.frames import natural_key
+
+    pattern = board_pattern(board)
+    drop = tuple(drop)
+
+    def detect(cam: Camera, key: str):
+        if any(cam.name == c and key.startswith(p) for c, p in drop):
+            return None
+        R, t = plan.board_poses[key]
+        if not fully_visible(cam, pattern, R, t):
+            return None
+        uv = cam.project(board.object_points @ R.T + t)
+        return BoardDetection(np.arange(len(uv)), uv + rng.normal(0.0, sigma_px, uv.shape))
+
+    intrinsics = {cam.name: [(f"{s}.png", d) for s in plan.intrinsics[cam.name]
+                             if (d := detect(cam, f"intrinsics/{cam.name}/{s}")) is not None]
+                  for cam in rig}
+    extrinsics = {s: {cam.name: d for cam in rig if (d := detect(cam, f"extrinsics/{s}"))
+                      is not None} for s in plan.extrinsics}
+    images = {cam.name: len(plan.intrinsics[cam.name]) + len(plan.extrinsics) for cam in rig}
+    return CaptureDetections(tuple(sorted(rig.names, key=natural_key)),
+                             {cam.name: cam.size for cam in rig}, intrinsics, extrinsics,
+                             tuple(plan.extrinsics), images)

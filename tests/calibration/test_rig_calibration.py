@@ -10,19 +10,13 @@ import numpy as np
 import pytest
 
 from hiatrack.calibration.board import Board
-from hiatrack.calibration.detect import BoardDetection
-from hiatrack.calibration.rig_calibration import (
-    CalibrationConfig,
-    CaptureDetections,
-    calibrate_rig,
-)
+from hiatrack.calibration.rig_calibration import CalibrationConfig, calibrate_rig
 from hiatrack.errors import HiatrackError
 from hiatrack.geometry import rotation_angle_deg
-from hiatrack.synth.board_render import board_pattern
 from hiatrack.synth.calibration import (
     CaptureSpec,
-    fully_visible,
     plan_capture,
+    simulated_detections,
     truth_in_floor_frame,
     truth_in_reference_frame,
 )
@@ -38,25 +32,7 @@ def simulate(seed=0, *, sigma=0.0, spec=None, distortion=True, drop=()):
     rig = corner_rig(rng=rng, distortion=distortion)
     spec = spec or CaptureSpec(extrinsic_frames=12, intrinsic_views=8, floor_frame=False)
     plan = plan_capture(rig, BOARD, spec, rng)
-    pattern = board_pattern(BOARD)
-
-    def det(cam, key):
-        if any(cam.name == c and key.startswith(p) for c, p in drop):
-            return None
-        R, t = plan.board_poses[key]
-        if not fully_visible(cam, pattern, R, t):
-            return None
-        uv = cam.project(BOARD.object_points @ R.T + t)
-        return BoardDetection(np.arange(len(uv)), uv + rng.normal(0, sigma, uv.shape))
-
-    intr = {c.name: [(f"{s}.png", d) for s in plan.intrinsics[c.name]
-                     if (d := det(c, f"intrinsics/{c.name}/{s}")) is not None] for c in rig}
-    extr = {s: {c.name: d for c in rig if (d := det(c, f"extrinsics/{s}")) is not None}
-            for s in plan.extrinsics}
-    names = tuple(sorted(rig.names))
-    n_img = {c.name: len(plan.intrinsics[c.name]) + len(plan.extrinsics) for c in rig}
-    dets = CaptureDetections(names, {c.name: c.size for c in rig}, intr, extr,
-                             tuple(plan.extrinsics), n_img)
+    dets = simulated_detections(rig, BOARD, plan, sigma_px=sigma, rng=rng, drop=drop)
     return dets, rig, plan
 
 

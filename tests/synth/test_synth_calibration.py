@@ -103,7 +103,7 @@ def test_planned_views_show_the_board_where_they_should():
     for stem in plan.extrinsics:
         R, t = plan.board_poses[f"extrinsics/{stem}"]
         seen = {c.name for c in rig if fully_visible(c, pattern, R, t)}
-        assert 1 <= len(seen) <= 2
+        assert len(seen) in (1, 2)
         assert seen not in opposite
     R, t = plan.board_poses[f"extrinsics/{plan.floor_frame}"]
     np.testing.assert_allclose(R[:, 2], [0, 0, -1], atol=1e-12)  # printed side up
