@@ -20,10 +20,10 @@ help:
 	@echo "make experiments  accuracy figures against ground truth"
 	@echo "make lint         ruff"
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml constraints.txt
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[dev]'
+	$(PY) -m pip install --quiet -c constraints.txt -e '.[dev]'
 	touch $(STAMP)
 
 # Optional system packages. Debian's opencv-doc ships OpenCV's stereo

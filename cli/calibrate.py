@@ -33,13 +33,14 @@ import click
               help="Reprojection error (px) where the robust loss starts to bend.")
 @click.option("--max-evaluations", type=click.IntRange(min=1), default=200, show_default=True,
               help="Limit on the bundle adjustment's function evaluations.")
-@click.option("--epipolar-check", "epipolar_dir", type=click.Path(path_type=Path, dir_okay=True),
-              metavar="DIR",
+@click.option("--epipolar-check", "epipolar_dir",
+              type=click.Path(path_type=Path, file_okay=False), metavar="DIR",
               help="Write Figure 3.9 mosaics (reference-view corners and their epipolar lines in "
                    "every other view) to DIR and add the mean point-to-line distance to the "
                    "report.")
-@click.option("--epipolar-max-frames", type=click.IntRange(min=0), default=12, show_default=True,
-              help="At most this many mosaics (the distances use every frame).")
+@click.option("--epipolar-max-frames", type=click.IntRange(min=0), default=0, show_default=True,
+              help="At most this many mosaics, evenly spread (0: one per frame checked); the "
+                   "distances always use every frame.")
 @click.option("-j", "--jobs", type=click.IntRange(min=0), default=0, show_default=True,
               help="Processes for the board detection (0: one per CPU).")
 @click.option("--skip-bad-images", is_flag=True,
@@ -65,7 +66,6 @@ def calibrate(ctx, capture, output, report, reference, floor_frame, no_distortio
     from hiatrack.actions.calibrate import CalibrateOptions, run_calibrate
     from hiatrack.calibration.rig_calibration import CalibrationConfig
     from hiatrack.errors import HiatrackError
-    from hiatrack.io.common import current_command
 
     if no_distortion and fit_k3:
         raise HiatrackError("--no-distortion and --fit-k3 contradict each other")
@@ -76,7 +76,7 @@ def calibrate(ctx, capture, output, report, reference, floor_frame, no_distortio
     options = CalibrateOptions(report=report, epipolar_dir=epipolar_dir,
                                epipolar_max_frames=epipolar_max_frames,
                                skip_bad_images=skip_bad_images, progress=ctx.obj["progress"],
-                               command=current_command(), jobs=jobs)
+                               command=ctx.obj["command"], jobs=jobs)
     outcome = run_calibrate(capture, output, config, options)
     if not ctx.obj["quiet"]:
         click.echo(format_summary(outcome))

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import importlib
 import logging
+import shlex
 import sys
 
 import click
@@ -61,15 +62,18 @@ def cli(ctx, verbose, quiet):
     millimetres and angles in degrees.
     """
     _state["verbose"] = verbose
+    argv = _state.get("argv") or []
     level = logging.ERROR if quiet else (logging.DEBUG if verbose > 1 else
                                           logging.INFO if verbose else logging.WARNING)
     logging.basicConfig(level=level, format="%(levelname)s: %(message)s", stream=sys.stderr,
                         force=True)
-    ctx.obj = {"verbose": verbose, "quiet": quiet, "progress": not quiet}
+    ctx.obj = {"verbose": verbose, "quiet": quiet, "progress": not quiet,
+               "command": " ".join(shlex.quote(a) for a in ["hiatrack", *argv])}
 
 
 def main(argv=None) -> int:
     """Console-script entry point; returns the exit status."""
+    _state["argv"] = list(sys.argv[1:] if argv is None else argv)
     try:
         cli.main(args=argv, prog_name="hiatrack", standalone_mode=False)
     except HiatrackError as exc:

@@ -47,7 +47,7 @@ def _size(ctx, param, value):
               help="Add a last extrinsics frame with the board lying on the floor.")
 @click.option("--cameras", type=click.IntRange(min=2), default=4, show_default=True,
               help="Cameras, evenly around the room (4: FRONT, RIGHT, BACK, LEFT in its "
-                   "corners).")
+                   "corners; 2: two neighbouring corners).")
 @click.option("--size", default="640x480", show_default=True, callback=_size,
               help="Image size WIDTHxHEIGHT.")
 @click.option("--no-distortion", is_flag=True, help="Ideal lenses (no distortion).")
@@ -74,11 +74,17 @@ def calibration(ctx, out, board_type, columns, rows, square, marker, dictionary,
     The default rig is the dissertation's: 4 cameras in the corners of a 6 m
     room facing its centre, fields of view of about 30 degrees, 640x480.
     """
-    from hiatrack.actions.synth_calibration import make_capture, write_synthetic_capture
+    from hiatrack.actions.synth_calibration import (
+        check_replaceable,
+        make_capture,
+        write_synthetic_capture,
+    )
     from hiatrack.errors import HiatrackError
 
-    if out.exists() and not overwrite:  # before minutes of rendering
-        raise HiatrackError(f"{out}: already exists (use --overwrite to replace it)")
+    if out.exists():  # before minutes of rendering
+        if not overwrite:
+            raise HiatrackError(f"{out}: already exists (use --overwrite to replace it)")
+        check_replaceable(out.resolve())
     capture = make_capture(
         board_type=board_type, columns=columns, rows=rows, square=square, marker=marker,
         dictionary=dictionary, frames=frames, intrinsic_views=intrinsic_views,

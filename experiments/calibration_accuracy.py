@@ -93,20 +93,24 @@ def main(argv=None) -> int:
     ap.add_argument("--fixture", type=Path, help="calibrate this synthetic capture first")
     args = ap.parse_args(argv)
 
+    with tempfile.TemporaryDirectory() as tmp:
+        if args.fixture is not None:
+            from cli.main import main as cli
+
+            est_path = Path(tmp) / "calibration.toml"
+            if cli(["-q", "calibrate", str(args.fixture), "-o", str(est_path)]) != 0:
+                return 1
+            truth_path = args.fixture / "ground_truth" / "calibration.toml"
+        elif args.estimate and args.truth:
+            est_path, truth_path = args.estimate, args.truth
+        else:
+            ap.error("give ESTIMATE and TRUTH, or --fixture CAPTURE")
+        return _compare_files(est_path, truth_path)
+
+
+def _compare_files(est_path, truth_path) -> int:
     from hiatrack.io.calibration_toml import read_calibration
 
-    if args.fixture is not None:
-        from cli.main import main as cli
-
-        tmp = Path(tempfile.mkdtemp())
-        est_path = tmp / "calibration.toml"
-        if cli(["-q", "calibrate", str(args.fixture), "-o", str(est_path)]) != 0:
-            return 1
-        truth_path = args.fixture / "ground_truth" / "calibration.toml"
-    elif args.estimate and args.truth:
-        est_path, truth_path = args.estimate, args.truth
-    else:
-        ap.error("give ESTIMATE and TRUTH, or --fixture CAPTURE")
     report_path = est_path.with_name("calibration_report.json")
     report = json.loads(report_path.read_text()) if report_path.exists() else None
     est, truth = read_calibration(est_path), read_calibration(truth_path)

@@ -399,8 +399,15 @@ def ray_image(
     Returns
     -------
     curve_px : (M, 2) float64
-        The visible part (in front of camera_to), in order from near to far;
-        its far end is the vanishing point of the ray (M <= samples).
+        The part in front of camera_to and inside its lens model's range, in
+        order from near to far; its far end is the vanishing point of the
+        ray when that is in range (M <= samples).
+
+    Notes
+    -----
+    Points whose undistorted radius exceeds 1.5 times that of the image
+    corners are left out: there the distortion polynomial, fitted inside
+    the image only, can fold back and draw spurious curves into the image.
     """
     origin, direction = camera_from.rays(np.asarray(point_px_from, dtype=np.float64)[None])
     origin, direction = origin[0], direction[0]
@@ -409,4 +416,10 @@ def ray_image(
     pts_world_h = origin[None] * w[:, None] + direction[None]
     pts_cam = pts_world_h @ camera_to.R.T + camera_to.t * w[:, None]
     front = pts_cam[:, 2] > 1e-9
-    return camera_to.camera_to_pixels(pts_cam[front])
+    pts_cam = pts_cam[front]
+    xy = pts_cam[:, :2] / pts_cam[:, 2:3]
+    w, h = camera_to.size
+    corners = np.array([[-0.5, -0.5], [w - 0.5, -0.5], [-0.5, h - 0.5], [w - 0.5, h - 0.5]])
+    r_max = 1.5 * np.max(np.linalg.norm(camera_to.pixels_to_normalized(corners), axis=1))
+    inside = np.linalg.norm(xy, axis=1) <= r_max
+    return camera_to.normalized_to_pixels(xy[inside])

@@ -397,6 +397,14 @@ def test_point_line_distance_of_a_displaced_point():
     np.testing.assert_allclose(signed, offset, atol=1e-7)
 
 
+def _lens_range(b):
+    """Undistorted radius up to which ray_image keeps points (1.5 x the image
+    corners')."""
+    w, h = b.size
+    corners = np.array([[-0.5, -0.5], [w - 0.5, -0.5], [-0.5, h - 0.5], [w - 0.5, h - 0.5]])
+    return 1.5 * np.max(np.linalg.norm(b.pixels_to_normalized(corners), axis=1))
+
+
 def test_ray_image_lies_on_the_epipolar_line_and_ends_at_the_vanishing_point():
     rng = np.random.default_rng(25)
     for n_dist in (0, 5, 12):
@@ -406,41 +414,74 @@ def test_ray_image_lies_on_the_epipolar_line_and_ends_at_the_vanishing_point():
             p = a.project(Xi)
             curve = ray_image(p, a, b, near_mm=1000.0, samples=400)
             assert curve.ndim == 2 and curve.shape[1] == 2
-            # a's centre is in front of b, so the whole half-line is
-            assert len(curve) == 400
-            # every point whose *ideal* pixel is inside b's image (where the lens
-            # model is invertible) undistorts onto the epipolar line; far
-            # outside, the distortion polynomial folds back and means nothing
+            # the samples: homogeneous points along the half-line, in b's frame
             direction = (Xi - a.center) / np.linalg.norm(Xi - a.center)
             wgt = np.linspace(1.0 / 1000.0, 0.0, 400)
             x_cam = (a.center[None] * wgt[:, None] + direction) @ b.R.T + b.t * wgt[:, None]
-            ideal = x_cam[:, :2] / x_cam[:, 2:] * [b.fx, b.fy] + [b.cx, b.cy]
+            assert np.all(x_cam[:, 2] > 0)  # a's centre is in front of b: nothing behind
+            xy = x_cam[:, :2] / x_cam[:, 2:]
+            in_range = np.linalg.norm(xy, axis=1) <= _lens_range(b)
+            # exactly the samples within the lens model's range are kept, in order
+            assert len(curve) == np.count_nonzero(in_range)
+            np.testing.assert_allclose(curve, b.normalized_to_pixels(xy[in_range]), atol=1e-9)
+            # every point whose ideal pixel is inside b's image undistorts onto
+            # the epipolar line
+            ideal = xy * [b.fx, b.fy] + [b.cx, b.cy]
             w, h = b.size
             keep = ((ideal[:, 0] >= 0) & (ideal[:, 0] <= w - 1)
                     & (ideal[:, 1] >= 0) & (ideal[:, 1] <= h - 1))
-            assert np.count_nonzero(keep) > 10
-            inside = curve[keep]
+            assert np.count_nonzero(keep) > 10 and np.all(in_range[keep])
+            inside = b.normalized_to_pixels(xy[keep])
             np.testing.assert_allclose(b.undistort_pixels(inside), ideal[keep], atol=1e-7)
             line = epipolar_lines(p[None], a, b)
             d = point_line_distance(inside, np.repeat(line, len(inside), axis=0), b)
             assert np.max(d) < 1e-6
-            # from near (1000 mm from a's centre) to far (the vanishing point)
-            np.testing.assert_allclose(curve[0], b.project(a.center + 1000.0 * direction),
-                                       atol=1e-6)
-            vanishing = b.camera_to_pixels(b.R @ direction)
-            np.testing.assert_allclose(curve[-1], vanishing, atol=1e-6)
-            # points ever farther along the ray approach it
-            gaps = [np.linalg.norm(curve[-1] - b.project(a.center + s * direction))
-                    for s in (1e6, 1e8, 1e10)]
-            # ... as 1 / s
-            assert np.all(np.array(gaps[1:]) < np.array(gaps[:-1]) / 50)
-            assert gaps[-1] < 1.0
-            # and the image of Xi itself is on the curve (dense sampling)
+            # the far end is the vanishing point, when it is in range
+            if in_range[-1]:
+                vanishing = b.camera_to_pixels(b.R @ direction)
+                np.testing.assert_allclose(curve[-1], vanishing, atol=1e-6)
+                gaps = [np.linalg.norm(curve[-1] - b.project(a.center + s * direction))
+                        for s in (1e6, 1e8, 1e10)]
+                assert np.all(np.array(gaps[1:]) < np.array(gaps[:-1]) / 50)  # as 1 / s
+                assert gaps[-1] < 1.0
+            # the image of Xi itself is on the curve (dense sampling)
             seg = np.diff(curve, axis=0)
             rel = b.project(Xi) - curve[:-1]
             s = np.clip(np.sum(rel * seg, 1) / np.maximum(np.sum(seg * seg, 1), 1e-300), 0, 1)
             gap = np.min(np.linalg.norm(rel - s[:, None] * seg, axis=1))
             assert gap < 0.05
+
+
+
+def test_ray_image_ends_at_the_vanishing_point_when_in_view():
+    K = np.array([[800.0, 0, 320], [0, 800.0, 240], [0, 0, 1]])
+    dist = [-0.1, 0.02, 0.0, 0.0, 0.0]
+    a = Camera.look_at("A", K, dist, [0.0, -3000.0, 1000.0], [0.0, 0.0, 1000.0])
+    b = Camera.look_at("B", K, dist, [400.0, -3000.0, 1000.0], [400.0, 0.0, 1000.0])
+    p = np.array([300.0, 250.0])
+    curve = ray_image(p, a, b, near_mm=500.0, samples=400)
+    _, direction = a.rays(p[None])
+    np.testing.assert_allclose(curve[-1], b.camera_to_pixels(b.R @ direction[0]), atol=1e-9)
+    # parallel cameras: the vanishing point is the same pixel in both views
+    np.testing.assert_allclose(curve[-1], p, atol=1e-6)
+
+
+def test_ray_image_leaves_out_the_folded_part_of_the_lens_model():
+    """Far outside the image a strong k1 < 0 folds back; ray_image must not
+    draw that part into the image."""
+    K = np.array([[800.0, 0, 320], [0, 800.0, 240], [0, 0, 1]])
+    a = Camera.look_at("A", K, [], [0.0, -3000.0, 0.0], [0.0, 0.0, 0.0])
+    b = Camera.look_at("B", K, [-0.4, 0.0, 0.0, 0.0, 0.0], [2500.0, -2500.0, 0.0],
+                       [0.0, 0.0, 0.0])
+    # a ray of A that crosses far outside B's view
+    curve = ray_image(np.array([20.0, 240.0]), a, b, near_mm=100.0, samples=2000)
+    xy = b.pixels_to_normalized(curve)
+    assert np.all(np.linalg.norm(xy, axis=1) <= _lens_range(b) + 1e-9)
+    # radially monotonic: the drawn points keep the order of the lens model
+    r_img = np.linalg.norm(curve - [b.cx, b.cy], axis=1)
+    r_ideal = np.linalg.norm(xy, axis=1)
+    order = np.argsort(r_ideal)
+    assert np.all(np.diff(r_img[order]) >= -1e-6)
 
 
 def test_ray_image_drops_the_part_behind_the_other_camera():

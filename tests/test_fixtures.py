@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+import json
 from pathlib import Path
 
 import pytest
@@ -21,6 +22,14 @@ def _load_maker():
 
 @pytest.mark.parametrize("name", sorted(_load_maker().CALIBRATION_FIXTURES))
 def test_fixture_regenerates_bit_for_bit(tmp_path: Path, name: str):
+    import cv2
+    import numpy as np
+
+    made_with = json.loads((FIXTURES / name / "ground_truth" / "scene.json").read_text())[
+        "made_with"]
+    here = {"numpy": np.__version__, "opencv": cv2.__version__}
+    if made_with != here:  # make installs the pinned versions (constraints.txt)
+        pytest.skip(f"fixture made with {made_with}, this environment has {here}")
     made = _load_maker().make(tmp_path, only=name)
     assert made == [tmp_path / name]
     committed = FIXTURES / name

@@ -35,8 +35,8 @@ class CalibrateOptions:
         Write the epipolar-check mosaics there (and add the check to the
         report).
     epipolar_max_frames : int
-        At most this many mosaics (frames evenly spread); the distances in
-        the report use every eligible frame.
+        At most this many mosaics (frames evenly spread; 0: all); the
+        distances in the report use every eligible frame.
     skip_bad_images : bool
         Warn about and count unreadable images instead of stopping.
     progress : bool
@@ -47,7 +47,7 @@ class CalibrateOptions:
 
     report: Path | None = None
     epipolar_dir: Path | None = None
-    epipolar_max_frames: int = 12
+    epipolar_max_frames: int = 0
     skip_bad_images: bool = False
     progress: bool = True
     command: str | None = None
@@ -94,7 +94,8 @@ def _frames(layout, board, *, skip_bad_images, on_bad, jobs):
         items = [(part, name, p) for part, name, s in parts for p in s.paths]
         ctx = multiprocessing.get_context("fork" if "fork" in
                                           multiprocessing.get_all_start_methods() else None)
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+        pool = ProcessPoolExecutor(max_workers=jobs, mp_context=ctx)
+        try:
             results = pool.map(_detect_file, [(p, board) for _, _, p in items], chunksize=4)
             for (part, name, path), (size, det, error) in zip(items, results):
                 if error is not None:
@@ -103,6 +104,9 @@ def _frames(layout, board, *, skip_bad_images, on_bad, jobs):
                     on_bad(str(path), error)
                     continue
                 yield part, name, path.stem, str(path), size, det
+        finally:
+            # on an error (or Ctrl-C) stop at once instead of finishing every image
+            pool.shutdown(wait=True, cancel_futures=True)
         return
     for part, name, source in parts:
         for key, label, img in source.iter_frames(grayscale=True, skip_bad=skip_bad_images,
@@ -141,6 +145,7 @@ def detect_capture(layout, board, *, skip_bad_images=False, progress=True, jobs=
     intrinsics: dict = {}
     extrinsics: dict = {}
     frame_keys: set = set()
+    frame_files: dict = {}
 
     def on_bad(label, message):
         log.warning("skipping %s", message)
@@ -162,6 +167,7 @@ def detect_capture(layout, board, *, skip_bad_images=False, progress=True, jobs=
             counts[name] = counts.get(name, 0) + 1
             if part == "extrinsics":
                 frame_keys.add(key)
+                frame_files.setdefault(key, key if "#" in label else Path(label).name)
                 if det is not None:
                     extrinsics.setdefault(key, {})[name] = det
             elif det is not None:
@@ -171,9 +177,35 @@ def detect_capture(layout, board, *, skip_bad_images=False, progress=True, jobs=
         if name not in sizes:
             where = layout.extrinsics[name].location
             raise HiatrackError(f"camera {name}: no readable image in {where}")
+    for name, source in layout.intrinsics.items():
+        if not intrinsics.get(name):
+            log.warning("camera %s: the board was found in none of the images of %s; its "
+                        "intrinsics come from its extrinsics views", name, source.location)
     order = tuple(sorted(frame_keys, key=natural_key))
-    dets = CaptureDetections(layout.cameras, sizes, intrinsics, extrinsics, order, counts)
+    dets = CaptureDetections(layout.cameras, sizes, intrinsics, extrinsics, order, counts,
+                             frame_files)
     return dets, skipped
+
+
+def _check_writable(folder: Path, what: str) -> None:
+    """Fail early (before minutes of work) when ``folder`` cannot take files."""
+    import tempfile
+
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".hiatrack-write-test."):
+            pass
+    except OSError as exc:
+        raise HiatrackError(f"{folder}: cannot write the {what} there "
+                            f"({exc.strerror or exc})") from None
+
+
+def cpu_count() -> int:
+    """CPUs this process may use (affinity-aware)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # not Linux
+        return os.cpu_count() or 1
 
 
 def run_calibrate(capture: str | Path, output: str | Path, config, options: CalibrateOptions):
@@ -191,9 +223,16 @@ def run_calibrate(capture: str | Path, output: str | Path, config, options: Cali
     Returns
     -------
     CalibrateOutcome
+
+    Notes
+    -----
+    Order of the outputs: ``calibration.toml`` and the report are written
+    together (both or neither, :func:`hiatrack.io.atomic.write_texts_atomic`),
+    then the epipolar mosaics, which replace the ``epipolar_*.png`` of an
+    earlier run in that folder.
     """
     from hiatrack.calibration.rig_calibration import calibrate_rig
-    from hiatrack.io.atomic import atomic_path
+    from hiatrack.io.atomic import write_texts_atomic
     from hiatrack.io.board_toml import read_board
     from hiatrack.io.calibration_report import build_report, dumps_report
     from hiatrack.io.calibration_toml import dumps_calibration
@@ -202,37 +241,63 @@ def run_calibrate(capture: str | Path, output: str | Path, config, options: Cali
     output = Path(output)
     report_path = Path(options.report) if options.report else output.with_name(
         "calibration_report.json")
+    for path, what in ((output, "calibration"), (report_path, "report")):
+        if path.is_dir():
+            raise HiatrackError(f"{path}: is a folder; the {what} needs a file name")
+        _check_writable(path.parent, what)
+    if options.epipolar_dir is not None:
+        if Path(options.epipolar_dir).exists() and not Path(options.epipolar_dir).is_dir():
+            raise HiatrackError(f"{options.epipolar_dir}: --epipolar-check needs a folder")
+        _check_writable(Path(options.epipolar_dir), "epipolar mosaics")
     layout = open_capture(capture)
     board = read_board(layout.board_file)
     log.info("capture %s: %d cameras (%s), board: %s", layout.root, len(layout.cameras),
              ", ".join(layout.cameras), board.describe())
 
     t0 = time.perf_counter()
-    jobs = options.jobs if options.jobs > 0 else (os.cpu_count() or 1)
+    jobs = options.jobs if options.jobs > 0 else cpu_count()
     detections, skipped = detect_capture(layout, board, skip_bad_images=options.skip_bad_images,
                                          progress=options.progress, jobs=jobs)
     t1 = time.perf_counter()
     result = calibrate_rig(detections, board, config)
     t2 = time.perf_counter()
-    epipolar, mosaics = None, []
+    epipolar, drawings = None, []
     if options.epipolar_dir is not None:
-        epipolar, mosaics = _epipolar_check(layout, detections, result, options)
+        epipolar, drawings = _epipolar_check(layout, detections, result, options)
     t3 = time.perf_counter()
     timing = {"detection": t1 - t0, "optimization": t2 - t1, "epipolar_check": t3 - t2}
     report = build_report(result, board, config, command=options.command, skipped=skipped,
                           epipolar=epipolar, timing=timing)
-    # Write both files completely before either replaces anything.
-    with atomic_path(output) as tmp_cal, atomic_path(report_path) as tmp_rep:
-        tmp_cal.write_text(dumps_calibration(result.rig), encoding="utf-8")
-        tmp_rep.write_text(dumps_report(report), encoding="utf-8")
+    try:
+        write_texts_atomic({output: dumps_calibration(result.rig),
+                            report_path: dumps_report(report)})
+        mosaics = _write_mosaics(Path(options.epipolar_dir), drawings) if drawings else []
+    except OSError as exc:
+        raise HiatrackError(f"{exc.filename or output}: cannot write ({exc.strerror or exc})"
+                            ) from None
     return CalibrateOutcome(result, report, output, report_path, mosaics)
+
+
+def _write_mosaics(folder: Path, drawings) -> list:
+    from hiatrack.io.frames import write_image
+
+    keep = {f"epipolar_{frame}.png" for frame, _ in drawings}
+    for old in folder.glob("epipolar_*.png"):
+        if old.name not in keep:
+            old.unlink()
+    paths = []
+    for frame, mosaic in drawings:
+        path = folder / f"epipolar_{frame}.png"
+        write_image(path, mosaic)
+        paths.append(path)
+    return paths
 
 
 def _epipolar_check(layout, detections, result, options):
     """Distances for every frame the reference camera shares with another
-    camera; mosaics for up to ``epipolar_max_frames`` of them."""
+    camera, and the mosaics (``(frame, image)``, not yet written) of up to
+    ``epipolar_max_frames`` of them (0: all)."""
     from hiatrack.calibration.epipolar import epipolar_frame, epipolar_mosaic
-    from hiatrack.io.frames import write_image
 
     ref = result.reference
     rig = result.rig
@@ -242,19 +307,16 @@ def _epipolar_check(layout, detections, result, options):
         if ref in seen and len(seen) > 1:
             frames.append(epipolar_frame(rig, ref, key, seen))
     frames = [f for f in frames if f.distances_px]
-    out_dir = Path(options.epipolar_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    mosaics = []
+    drawings = []
     if frames:
-        n = min(len(frames), max(options.epipolar_max_frames, 0))
-        chosen = sorted({int(i) for i in np.linspace(0, len(frames) - 1, n)}) if n else []
-        for i in chosen:
-            fr = frames[i]
-            images = {name: layout.extrinsics[name].read(fr.frame) for name in rig.names}
-            mosaic = epipolar_mosaic(images, rig, ref, fr, detections.extrinsics[fr.frame])
-            path = out_dir / f"epipolar_{fr.frame}.png"
-            write_image(path, mosaic)
-            mosaics.append(path)
+        n = len(frames) if options.epipolar_max_frames <= 0 else min(
+            len(frames), options.epipolar_max_frames)
+        chosen = [frames[i] for i in sorted({int(i) for i in np.linspace(0, len(frames) - 1, n)})]
+        images = _read_frames(layout, rig.names, [fr.frame for fr in chosen])
+        for fr in chosen:
+            mosaic = epipolar_mosaic(images[fr.frame], rig, ref, fr,
+                                     detections.extrinsics[fr.frame])
+            drawings.append((fr.frame, mosaic))
     else:
         log.warning("epipolar check: the reference camera %s shares no frame with another camera",
                     ref)
@@ -272,7 +334,21 @@ def _epipolar_check(layout, detections, result, options):
         "cameras": {name: {"mean_distance_px": float(np.mean(np.concatenate(v))),
                            "points": int(sum(len(x) for x in v))}
                     for name, v in per_cam.items()},
-        "mosaics": [p.name for p in mosaics],
+        "mosaics": [f"epipolar_{frame}.png" for frame, _ in drawings],
         "measured_in": "undistorted pixels",
     }
-    return summary, mosaics
+    return summary, drawings
+
+
+def _read_frames(layout, names, keys) -> dict:
+    """``{frame: {camera: image}}`` for the given frames, one pass per camera;
+    a camera without a readable image of a frame is left out of it (its tile
+    stays blank)."""
+    wanted = set(keys)
+    out: dict = {k: {} for k in keys}
+    for name in names:
+        source = layout.extrinsics[name]
+        for key, _, img in source.iter_frames(skip_bad=True):
+            if key in wanted:
+                out[key][name] = img
+    return out

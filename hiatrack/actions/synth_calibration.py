@@ -82,10 +82,11 @@ def write_synthetic_capture(out: str | Path, capture, *, reference: str | None =
         truth_in_reference_frame,
     )
 
-    out = Path(out)
+    out = Path(out).resolve()
     if out.exists():
         if not overwrite:
             raise HiatrackError(f"{out}: already exists (use --overwrite to replace it)")
+        check_replaceable(out)
     tmp = out.with_name(f".{out.name}.partial")
     if tmp.exists():
         shutil.rmtree(tmp)
@@ -109,10 +110,15 @@ def write_synthetic_capture(out: str | Path, capture, *, reference: str | None =
             encoding="utf-8")
         if capture.floor_frame is not None:
             (gt / "calibration_floor.toml").write_text(
-                dumps_calibration(_sorted_rig(truth_in_floor_frame(capture))), encoding="utf-8")
+                dumps_calibration(_sorted_rig(truth_in_floor_frame(
+                    capture, f"{capture.floor_frame}{ext}"))), encoding="utf-8")
+        import cv2
+
         scene = {
             "format": "hiatrack-synthetic-calibration",
             "format_version": 1,
+            # what the bytes depend on: same seed and versions, same files
+            "made_with": {"numpy": np.__version__, "opencv": cv2.__version__},
             "seed": seed,
             "reference": ref,
             "floor_frame": capture.floor_frame,
@@ -140,6 +146,15 @@ def write_synthetic_capture(out: str | Path, capture, *, reference: str | None =
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return out
+
+
+def check_replaceable(out: Path) -> None:
+    """``--overwrite`` replaces only a synthetic capture, never another folder."""
+    if out.is_dir() and not (out / "ground_truth" / "scene.json").is_file():
+        raise HiatrackError(f"{out}: not a synthetic capture (no ground_truth/scene.json); "
+                            "refusing to replace it")
+    if out.exists() and not out.is_dir():
+        raise HiatrackError(f"{out}: exists and is not a folder")
 
 
 def _sorted_rig(rig):

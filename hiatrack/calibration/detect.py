@@ -248,8 +248,7 @@ def _charuco_detector(board: Board):
     key = (board.columns, board.rows, board.square_length, board.marker_length, board.dictionary)
     if key not in _DETECTORS:
         cv_board = board.opencv_charuco_board()
-        params = cv2.aruco.CharucoParameters()
-        params.minMarkers = 1
+        params = cv2.aruco.CharucoParameters()  # minMarkers 2: a corner between two markers
         _DETECTORS[key] = (cv2.aruco.CharucoDetector(cv_board, params), cv_board)
     return _DETECTORS[key][0]
 

@@ -89,7 +89,8 @@ def epipolar_mosaic(images: dict, rig: CameraRig, reference: str, result: Epipol
     Parameters
     ----------
     images : dict of str to ndarray
-        Every camera's image of the frame (grey or BGR).
+        The cameras' images of the frame (grey or BGR); a camera missing
+        here gets a black tile.
     rig, reference, result, detections
         As for :func:`epipolar_frame`.
 
@@ -114,8 +115,11 @@ def epipolar_mosaic(images: dict, rig: CameraRig, reference: str, result: Epipol
     picked_px = ref_det.subset(picked)
     scale = 16  # fixed-point sub-pixel drawing
     for k, name in enumerate(names):
-        tile = _to_bgr(images[name])
         cam = rig.camera(name)
+        if name in images:
+            tile = _to_bgr(images[name])
+        else:  # the camera has no readable image of this frame
+            tile = np.zeros((cam.size[1], cam.size[0], 3), np.uint8)
         det = detections.get(name)
         for j, (cid, p) in enumerate(zip(picked, picked_px)):
             color = COLORS[j % len(COLORS)]

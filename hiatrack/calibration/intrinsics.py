@@ -14,6 +14,7 @@ import numpy as np
 from hiatrack.calibration.board import Board
 from hiatrack.calibration.detect import BoardDetection
 from hiatrack.camera import Camera
+from hiatrack.errors import HiatrackError
 
 
 @dataclass(frozen=True, eq=False)
@@ -86,8 +87,16 @@ def estimate_intrinsics(
     else:
         flags = 0
     criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-12)
-    rms, K, dist, _, _ = cv2.calibrateCamera(obj, img, (w, h), K0.copy(), np.zeros(5),
-                                             flags=flags, criteria=criteria)
+    try:
+        rms, K, dist, _, _ = cv2.calibrateCamera(obj, img, (w, h), K0.copy(), np.zeros(5),
+                                                 flags=flags, criteria=criteria)
+    except cv2.error as exc:
+        msg = str(exc).strip().splitlines()[-1]
+        raise HiatrackError(f"camera {name}: cv2.calibrateCamera failed on its "
+                            f"{len(detections)} board views ({msg})") from None
+    if not (np.all(np.isfinite(K)) and K[0, 0] > 0 and K[1, 1] > 0):
+        raise HiatrackError(f"camera {name}: its {len(detections)} board views give no usable "
+                            "intrinsics (degenerate views?)")
     dist = np.asarray(dist, dtype=np.float64).ravel()[:5]
     if model == "pinhole":
         dist = np.zeros(5)
@@ -102,19 +111,25 @@ def estimate_board_pose(detection: BoardDetection, camera: Camera, board: Board)
 
     Returns
     -------
-    R_board_to_cam : (3, 3) float64
-    t_board_to_cam : (3,) float64, mm
-    rms_px : float
-        RMS reprojection error of the view.
+    (R_board_to_cam, t_board_to_cam, rms_px) or None
+        ``(3, 3)``, ``(3,)`` mm and the view's RMS reprojection error; None
+        when no pose fits (a degenerate view), which callers drop.
     """
     import cv2
 
     obj = board.object_points[detection.ids]
     img = detection.corners_px
-    ok, rvec, tvec = cv2.solvePnP(obj, img, camera.K, camera.dist, flags=cv2.SOLVEPNP_IPPE)
-    if not ok:
-        ok, rvec, tvec = cv2.solvePnP(obj, img, camera.K, camera.dist)
-    rvec, tvec = cv2.solvePnPRefineLM(obj, img, camera.K, camera.dist, rvec, tvec)
+    try:
+        ok, rvec, tvec = cv2.solvePnP(obj, img, camera.K, camera.dist, flags=cv2.SOLVEPNP_IPPE)
+        if not ok:
+            ok, rvec, tvec = cv2.solvePnP(obj, img, camera.K, camera.dist)
+        if not ok:
+            return None
+        rvec, tvec = cv2.solvePnPRefineLM(obj, img, camera.K, camera.dist, rvec, tvec)
+    except cv2.error:
+        return None
+    if not (np.all(np.isfinite(rvec)) and np.all(np.isfinite(tvec)) and tvec.ravel()[2] > 0):
+        return None
     proj, _ = cv2.projectPoints(obj, rvec, tvec, camera.K, camera.dist)
     rms = float(np.sqrt(np.mean(np.sum((proj.reshape(-1, 2) - img) ** 2, axis=1))))
     R, _ = cv2.Rodrigues(rvec)

@@ -77,6 +77,9 @@ class CaptureDetections:
         Extrinsics frames in natural order (also those without detections).
     images : dict of str to int
         Images looked at per camera (for error messages).
+    frame_files : dict of str to str
+        File name of each extrinsics frame (of the first camera holding it),
+        which names the world of ``--floor-frame``.
     """
 
     cameras: tuple
@@ -85,6 +88,7 @@ class CaptureDetections:
     extrinsics: dict
     frame_order: tuple
     images: dict = field(default_factory=dict)
+    frame_files: dict = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -121,10 +125,20 @@ class CalibrationConfig:
     max_evaluations: int = 200
 
     def __post_init__(self):
+        from hiatrack.calibration.bundle import LOSSES
+
         if self.intrinsics_model not in INTRINSICS_MODELS:
-            raise HiatrackError(f"intrinsics model must be one of {INTRINSICS_MODELS}")
-        if self.loss_scale_px <= 0:
-            raise HiatrackError("loss scale must be positive")
+            raise HiatrackError(f"intrinsics_model must be one of {INTRINSICS_MODELS}, "
+                                f"got {self.intrinsics_model!r}")
+        if self.loss not in LOSSES:
+            raise HiatrackError(f"loss must be one of {LOSSES}, got {self.loss!r}")
+        if not self.loss_scale_px > 0:
+            raise HiatrackError(f"loss_scale_px must be positive, got {self.loss_scale_px!r}")
+        if self.max_evaluations < 1:
+            raise HiatrackError(f"max_evaluations must be >= 1, got {self.max_evaluations!r}")
+        if self.min_shared_corners < 4:
+            raise HiatrackError(f"min_shared_corners must be >= 4 (a homography), got "
+                                f"{self.min_shared_corners!r}")
 
 
 @dataclass(frozen=True)
@@ -163,7 +177,8 @@ class CalibrationResult:
     chains : dict of str to tuple of str
         Chain of pairs that gave each camera its starting pose.
     deviations : list of ChainDeviation
-        Eq. 3.25–3.27 for every camera reachable along two chains.
+        Eq. 3.25–3.27 for every camera reachable along two chains (sharing
+        no pair where possible, see :func:`second_chain`).
     cameras : dict of str to CameraStats
     pairs : list of PairStats
     rms_px : float
@@ -247,8 +262,14 @@ def calibrate_rig(detections: CaptureDetections, board: Board,
     # 2. board pose per camera and frame, then pairs
     poses = {}
     for key in detections.frame_order:
-        for name, det in frames.get(key, {}).items():
-            poses[(name, key)] = estimate_board_pose(det, cams0[name], board)
+        for name, det in list(frames.get(key, {}).items()):
+            pose = estimate_board_pose(det, cams0[name], board)
+            if pose is None:
+                log.warning("camera %s, frame %s: no board pose fits the detection; view dropped",
+                            name, key)
+                del frames[key][name]
+                continue
+            poses[(name, key)] = pose
     pairs = _pair_estimates(names, frames, detections.frame_order, poses, cams0, board, config)
 
     # 3. graph, chains, deviations
@@ -268,7 +289,7 @@ def calibrate_rig(detections: CaptureDetections, board: Board,
         chain = best_chain(pairs, reference, name)
         chains[name] = tuple(chain)
         cam_R[name], cam_t[name] = chain_transform(pairs, chain)
-        other = best_chain(pairs, reference, name, excluded=chain_edges(chain))
+        other = second_chain(pairs, reference, name, chain)
         if other is not None:
             deviations.append(chain_deviation(pairs, name, chain, other))
 
@@ -280,7 +301,12 @@ def calibrate_rig(detections: CaptureDetections, board: Board,
         for fname, det in detections.intrinsics.get(name, []):
             if len(det) < MIN_CORNERS:
                 continue
-            R_bc, t_bc, _ = estimate_board_pose(det, cams0[name], board)
+            pose = estimate_board_pose(det, cams0[name], board)
+            if pose is None:
+                log.warning("camera %s, %s: no board pose fits the detection; view dropped",
+                            name, fname)
+                continue
+            R_bc, t_bc, _ = pose
             R_bw, t_bw = compose(*invert(cam_R[name], cam_t[name]), R_bc, t_bc)
             observations.append(Observation(index[name], len(view_keys), det.ids, det.corners_px))
             view_keys.append(f"intrinsics/{name}/{fname}")
@@ -326,7 +352,7 @@ def calibrate_rig(detections: CaptureDetections, board: Board,
         out_cams = [c.with_pose(*compose(c.R, c.t, R_fw, t_fw)) for c in out_cams]
         R_wf, t_wf = invert(R_fw, t_fw)
         view_R_w, view_t_w = compose(R_wf, t_wf, result.view_R, result.view_t)
-        world = f"floor:{key}"
+        world = f"floor:{detections.frame_files.get(key, key)}"  # FORMATS: the file name
     rig = CameraRig(tuple(out_cams), world=world)
 
     # statistics
@@ -368,6 +394,25 @@ def calibrate_rig(detections: CaptureDetections, board: Board,
         converged=result.success,
         pair_estimates=pairs,
     )
+
+
+def second_chain(pairs: dict, reference: str, camera: str, chain) -> list | None:
+    """The chain compared with ``chain`` in eq. 3.25–3.27: the best one that
+    shares no pair with it (the dissertation's BACK via LEFT and via RIGHT),
+    or, when the graph has none, the best one that differs from it in at
+    least one pair. None when ``chain`` is the only way."""
+    other = best_chain(pairs, reference, camera, excluded=chain_edges(chain))
+    if other is not None:
+        return other
+    best, best_cost = None, np.inf
+    for edge in chain_edges(chain):
+        cand = best_chain(pairs, reference, camera, excluded=frozenset({edge}))
+        if cand is None:
+            continue
+        cost = sum(pairs[pair_key(a, b)].cost for a, b in zip(cand, cand[1:]))
+        if cost < best_cost:
+            best, best_cost = cand, cost
+    return best
 
 
 def _find_frame(name: str, frame_order) -> str:

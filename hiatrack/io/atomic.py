@@ -29,11 +29,19 @@ def atomic_path(path: str | os.PathLike):
         raise
 
 
-def _umask() -> int:
-    """The process's umask (read by setting and restoring it)."""
+def _read_umask() -> int:
+    """The process's umask (read by setting and restoring it, once, at
+    import: doing it per file would race with threads creating files)."""
     mask = os.umask(0o022)
     os.umask(mask)
     return mask
+
+
+_UMASK = _read_umask()
+
+
+def _umask() -> int:
+    return _UMASK
 
 
 def write_text_atomic(path: str | os.PathLike, text: str) -> None:
@@ -54,9 +62,31 @@ def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> None:
             os.fsync(f.fileno())
 
 
-def commit_all(pending: list[tuple[Path, Path]]) -> None:
-    """Move several finished temporary files onto their targets, last step of
-    a command that writes more than one output: ``pending`` holds
-    ``(temporary, target)`` pairs, all already complete."""
-    for tmp, target in pending:
-        os.replace(tmp, target)
+def write_texts_atomic(files: dict) -> None:
+    """Write several text files so that either all are replaced or none:
+    every temporary file is written and fsync'd first, then all are renamed
+    (the renames are the only step that can be interrupted in between).
+
+    Parameters
+    ----------
+    files : dict of path to str
+    """
+    pending = []
+    try:
+        for path, text in files.items():
+            path = Path(path)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+            pending.append((Path(tmp), path))
+            with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
+                f.write(text)
+                f.flush()
+                os.fsync(f.fileno())
+            os.chmod(tmp, 0o666 & ~_umask())
+        for tmp, path in pending:
+            os.replace(tmp, path)
+    except BaseException:
+        for tmp, _ in pending:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(tmp)
+        raise

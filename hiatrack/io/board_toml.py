@@ -51,7 +51,7 @@ def board_from_dict(doc: dict, source: str) -> Board:
 
     def positive(key):
         v = doc[key]
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0:
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 < v < float("inf"):
             raise HiatrackError(f"{source}: key '{key}' must be a positive number (mm), got {v!r}")
         return float(v)
 

@@ -49,8 +49,10 @@ def loads_calibration(text: str, source: str = "<calibration>") -> CameraRig:
 def _parse(doc: dict, source: str) -> CameraRig:
     cameras = []
     for table, body in doc.items():
-        if table == "metadata" or not isinstance(body, dict) or "matrix" not in body:
+        if table == "metadata" or not isinstance(body, dict):
             continue
+        if not set(body) & {"matrix", "rotation", "translation", "distortions"}:
+            continue  # not a camera table (e.g. another program's settings)
         cameras.append(_parse_camera(body, f"{source}: [{table}]", default_name=table))
     if not cameras:
         raise HiatrackError(f"{source}: no camera tables (a camera table holds 'matrix')")
@@ -63,6 +65,12 @@ def _parse(doc: dict, source: str) -> CameraRig:
     world = meta.get("world", "")
     if not isinstance(world, str):
         raise HiatrackError(f"{source}: [metadata] world must be a string")
+    if "units" not in meta and cameras:
+        spread = max(float(np.linalg.norm(c.center)) for c in cameras)
+        if spread < 100.0:
+            log.warning("%s: no [metadata] units and camera centres within %.3g of the origin: "
+                        "this looks like metres (Pose2Sim); hiatrack reads millimetres", source,
+                        spread)
     try:
         return CameraRig(tuple(cameras), world=world)
     except HiatrackError as exc:
@@ -119,7 +127,7 @@ def dumps_calibration(rig: CameraRig) -> str:
             f"name = {format_value(cam.name)}",
             f"size = {format_value([int(cam.size[0]), int(cam.size[1])])}",
             f"matrix = {format_value(cam.K.tolist())}",
-            f"distortions = {format_value(cam.dist.tolist())}",
+            f"distortions = {format_value(_dist_out(cam.dist))}",
             f"rotation = {format_value(cam.rvec.tolist())}",
             f"translation = {format_value(cam.t.tolist())}",
             "fisheye = false",
@@ -127,6 +135,12 @@ def dumps_calibration(rig: CameraRig) -> str:
         ]
     lines += ["[metadata]", 'units = "mm"', f"world = {format_value(rig.world)}", ""]
     return "\n".join(lines)
+
+
+def _dist_out(dist) -> list:
+    """Distortion as written: at least the 5 coefficients readers expect."""
+    d = [float(v) for v in dist]
+    return d + [0.0] * (5 - len(d)) if len(d) < 5 else d
 
 
 def write_calibration(path: str | Path, rig: CameraRig) -> None:

@@ -61,11 +61,23 @@ def open_capture(root: str | Path) -> CaptureLayout:
     extrinsics = camera_sources(extr_dir)
     if not extrinsics:
         raise HiatrackError(f"{extr_dir}: no camera folders with images (or videos)")
+    _no_empty_cameras(extr_dir, extrinsics)
     intr_dir = root / "intrinsics"
     intrinsics: dict[str, FrameSource] = camera_sources(intr_dir) if intr_dir.is_dir() else {}
+    if intr_dir.is_dir():
+        _no_empty_cameras(intr_dir, intrinsics)
     stray = sorted(set(intrinsics) - set(extrinsics), key=natural_key)
     if stray:
         raise HiatrackError(f"{intr_dir / stray[0]}: camera {stray[0]!r} has intrinsics images but "
                             f"no folder in {extr_dir}")
     cameras = tuple(sorted(extrinsics, key=natural_key))
     return CaptureLayout(root, board_file, cameras, intrinsics, extrinsics)
+
+
+def _no_empty_cameras(folder: Path, sources: dict) -> None:
+    """A camera folder without one image file is a mistake (a wrong format,
+    files not copied yet), never a camera to leave out silently."""
+    for entry in sorted(folder.iterdir(), key=lambda p: natural_key(p.name)):
+        if entry.is_dir() and not entry.name.startswith(".") and entry.name not in sources:
+            raise HiatrackError(f"{entry}: camera folder holds no image OpenCV can read "
+                                f"(png, jpg, bmp, tif, ...)")

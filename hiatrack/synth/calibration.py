@@ -235,16 +235,14 @@ def truth_in_reference_frame(rig: CameraRig, reference: str) -> CameraRig:
     return rig_in_frame(rig, R_cw, t_cw, reference)
 
 
-#: Floor frame of ``--floor-frame`` relative to the board frame: x along
-#: the board's columns, y against its rows, +Z out of the printed side.
-R_FLOOR_TO_BOARD = np.diag([1.0, -1.0, -1.0])
+def truth_in_floor_frame(capture: SyntheticCapture, file_name: str | None = None) -> CameraRig:
+    """Ground truth as ``calibrate --floor-frame`` reports it; ``file_name``
+    (the floor frame's image file name) names the world."""
+    from hiatrack.calibration.rig_calibration import R_FLOOR_TO_BOARD
 
-
-def truth_in_floor_frame(capture: SyntheticCapture) -> CameraRig:
-    """Ground truth as ``calibrate --floor-frame`` reports it."""
     R_bw, t_bw = capture.board_poses[f"extrinsics/{capture.floor_frame}"]
     R_fw = R_bw @ R_FLOOR_TO_BOARD
-    return rig_in_frame(capture.rig, R_fw, t_bw, f"floor:{capture.floor_frame}")
+    return rig_in_frame(capture.rig, R_fw, t_bw, f"floor:{file_name or capture.floor_frame}")
 
 
 # -- poses --------------------------------------------------------------------

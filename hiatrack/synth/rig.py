@@ -38,6 +38,10 @@ class RigSpec:
         lenses gave 29.6, 29.2, 29.2 and 32.8).
     size : (int, int)
         Image width and height, pixels.
+    spacing_deg : float or None
+        Azimuth step between neighbouring cameras; None: evenly around the
+        room (360 / n), except for two cameras, which sit in neighbouring
+        corners (90) so that the board can face both.
     """
 
     names: tuple[str, ...] = ("FRONT", "RIGHT", "BACK", "LEFT")
@@ -48,6 +52,7 @@ class RigSpec:
     hfov_deg: tuple[float, ...] = (31.0, 30.0, 30.5, 33.0)
     first_azimuth_deg: float = 225.0
     size: tuple[int, int] = (640, 480)
+    spacing_deg: float | None = None
 
 
 def corner_rig(spec: RigSpec = RigSpec(), *, rng: np.random.Generator | None = None,
@@ -75,7 +80,9 @@ def corner_rig(spec: RigSpec = RigSpec(), *, rng: np.random.Generator | None = N
     half = spec.room_mm / 2 - spec.inset_mm
     n = len(spec.names)
     for i, name in enumerate(spec.names):
-        az = np.radians(spec.first_azimuth_deg + 360.0 * i / n)
+        step = spec.spacing_deg if spec.spacing_deg is not None else (
+            90.0 if n == 2 else 360.0 / n)
+        az = np.radians(spec.first_azimuth_deg + step * i)
         center = np.array([np.cos(az) * half * np.sqrt(2), np.sin(az) * half * np.sqrt(2),
                            spec.height_mm])
         hfov = spec.hfov_deg[i % len(spec.hfov_deg)]

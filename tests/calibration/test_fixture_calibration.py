@@ -112,7 +112,7 @@ def test_floor_frame_and_pinhole_runs(tmp_path, calib_fixture, estimate_and_trut
     assert main(["-q", "calibrate", str(calib_fixture), "-o", str(out), "--floor-frame",
                  f"{floor}.jpg"]) == 0
     est = read_calibration(out)
-    assert est.world == truth.world == f"floor:{floor}"
+    assert est.world == truth.world == f"floor:{floor}.jpg"  # FORMATS: the frame's file name
     for cam in est:
         t = truth.camera(cam.name)
         # one steep view of the floor board fixes the world: looser than the rig

@@ -155,3 +155,18 @@ def test_pair_estimate_transform_both_ways():
     R_id, t_id = compose(R_ba, t_ba, *p.transform("A", "B"))
     np.testing.assert_allclose(R_id, np.eye(3), atol=1e-12)
     np.testing.assert_allclose(t_id, 0, atol=1e-12)
+
+
+def test_second_chain_falls_back_to_an_overlapping_one():
+    """REF-X-Y and REF-X-Z-Y share the pair REF-X: no pair-disjoint chain
+    exists, so the comparison uses the best chain differing in one pair."""
+    from hiatrack.calibration.rig_calibration import second_chain
+
+    pairs = {pair_key(a, b): _pair(a, b) for a, b in
+             [("REF", "X"), ("X", "Y"), ("X", "Z"), ("Z", "Y")]}
+    chain = best_chain(pairs, "REF", "Y")
+    assert chain == ["REF", "X", "Y"]
+    assert best_chain(pairs, "REF", "Y", excluded=chain_edges(chain)) is None
+    assert second_chain(pairs, "REF", "Y", chain) == ["REF", "X", "Z", "Y"]
+    # a bridge: no second chain at all
+    assert second_chain(pairs, "REF", "X", ["REF", "X"]) is None

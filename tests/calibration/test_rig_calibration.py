@@ -185,3 +185,13 @@ def test_config_rejects_bad_values():
         CalibrationConfig(intrinsics_model="fisheye")
     with pytest.raises(HiatrackError):
         CalibrationConfig(loss_scale_px=0.0)
+
+
+@pytest.mark.parametrize("kwargs, key", [
+    (dict(loss="l4"), "loss"), (dict(max_evaluations=0), "max_evaluations"),
+    (dict(min_shared_corners=2), "min_shared_corners"),
+    (dict(intrinsics_model="fisheye"), "intrinsics_model"),
+])
+def test_config_errors_name_the_key(kwargs, key):
+    with pytest.raises(HiatrackError, match=key):
+        CalibrationConfig(**kwargs)

@@ -218,23 +218,30 @@ def test_conflicting_flags(good_capture, tmp_path, capsys):
 
 
 def test_charuco_capture_calibrates(tmp_path, small_capture):
-    """A ChArUco capture, some views partial, calibrates like a checkerboard
-    one."""
+    """A ChArUco capture, with partial views (boards partly out of the
+    image or with hidden markers), calibrates like a checkerboard one."""
     from hiatrack.calibration.board import Board
     from hiatrack.geometry import rotation_angle_deg
     from hiatrack.io.calibration_toml import read_calibration
 
     board = Board("charuco", 7, 5, 120.0, 90.0, "DICT_4X4_50")
-    cap = small_capture(seed=5, frames=8, intrinsic_views=4, board=board, supersample=2)
+    cap = small_capture(seed=5, frames=8, intrinsic_views=8, board=board, supersample=2)
     out = tmp_path / "c.toml"
     assert _calibrate(cap, out) == 0
+    report = json.loads((tmp_path / "calibration_report.json").read_text())
+    assert report["board"]["type"] == "charuco"
+    assert report["rms_px"] < 0.3
+    # partial views were kept: fewer corners than views x corners per board
+    assert any(c["corners"] < c["views"] * board.n_corners for c in report["cameras"].values())
     est = read_calibration(out)
     truth = read_calibration(cap / "ground_truth" / "calibration.toml")
     for cam in est:
         t = truth.camera(cam.name)
-        assert abs(cam.fx / t.fx - 1) < 0.01
-        assert np.linalg.norm(cam.center - t.center) < 50
-        assert rotation_angle_deg(cam.R, t.R) < 0.5
+        assert abs(cam.fx / t.fx - 1) < 0.01, cam.name
+        # a small capture (24 corners a view): within 1.5 % of the distance
+        dist = max(np.linalg.norm(t.center), 1.0)
+        assert np.linalg.norm(cam.center - t.center) < 0.015 * dist, cam.name
+        assert rotation_angle_deg(cam.R, t.R) < 1.0, cam.name
 
 
 def test_environment_independent_of_cwd(good_capture, tmp_path):
@@ -246,3 +253,111 @@ def test_environment_independent_of_cwd(good_capture, tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert (tmp_path / "out" / "c.toml").is_file()
     assert (tmp_path / "out" / "calibration_report.json").is_file()
+
+
+def test_epipolar_check_survives_missing_and_bad_images(good_capture, tmp_path, capsys):
+    """A frame missing in one camera and an unreadable (skipped) image do not
+    stop the epipolar check: those tiles stay blank."""
+    import cv2
+
+    cap = _copy(good_capture, tmp_path / "cap")
+    report_frames = json.loads(_run_report(good_capture, tmp_path / "ref"))["epipolar"]["frames"]
+    assert report_frames, "the capture must have frames for the check"
+    frame = report_frames[0]
+    # the reference (BACK) and its partner keep the frame; FRONT loses it, LEFT's is garbage
+    (cap / "extrinsics" / "FRONT" / f"{frame}.png").unlink()
+    (cap / "extrinsics" / "LEFT" / f"{frame}.png").write_bytes(b"garbage")
+    out = tmp_path / "out" / "c.toml"
+    assert _calibrate(cap, out, "--skip-bad-images", "--epipolar-check", tmp_path / "epi") == 0
+    report = json.loads((out.parent / "calibration_report.json").read_text())
+    assert report["skipped_images"]["count"] == 1
+    mosaic = cv2.imread(str(tmp_path / "epi" / f"epipolar_{frame}.png"))
+    assert mosaic is not None
+    assert len(report["epipolar"]["mosaics"]) == len(report["epipolar"]["frames"])
+
+
+def _run_report(capture, folder):
+    out = folder / "c.toml"
+    assert _calibrate(capture, out, "--epipolar-check", folder / "epi") == 0
+    return (folder / "calibration_report.json").read_text()
+
+
+def test_stale_mosaics_are_replaced(good_capture, tmp_path):
+    epi = tmp_path / "epi"
+    epi.mkdir()
+    (epi / "epipolar_999999.png").write_bytes(b"old")
+    (epi / "notes.txt").write_text("mine")
+    assert _calibrate(good_capture, tmp_path / "c.toml", "--epipolar-check", epi) == 0
+    names = sorted(p.name for p in epi.iterdir())
+    assert "epipolar_999999.png" not in names and "notes.txt" in names
+    report = json.loads((tmp_path / "calibration_report.json").read_text())
+    assert sorted(report["epipolar"]["mosaics"]) == [n for n in names if n != "notes.txt"]
+
+
+def test_unwritable_outputs_fail_early(good_capture, tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    t0 = time.perf_counter()
+    assert _calibrate(good_capture, blocker / "c.toml") == 2
+    assert time.perf_counter() - t0 < 5  # before detection, not after
+    err = capsys.readouterr().err
+    assert str(blocker) in err and "cannot write" in err
+    assert _calibrate(good_capture, tmp_path / "c.toml", "--epipolar-check", blocker) == 2
+    err = capsys.readouterr().err
+    assert str(blocker) in err
+    assert _calibrate(good_capture, tmp_path) == 2  # -o names a folder
+    assert "is a directory" in capsys.readouterr().err  # click's own check, exit 2
+
+
+def test_empty_camera_folder_is_named(good_capture, tmp_path, capsys):
+    cap = _copy(good_capture, tmp_path / "cap")
+    (cap / "extrinsics" / "TOP").mkdir()
+    (cap / "extrinsics" / "TOP" / "readme.txt").write_text("images come later")
+    assert _calibrate(cap, tmp_path / "c.toml") == 2
+    err = capsys.readouterr().err
+    assert "TOP" in err and "holds no image" in err
+
+
+def test_video_cameras(good_capture, tmp_path):
+    """Cameras given as video files (frame keys 000000, ...) calibrate too."""
+    import cv2
+
+    from hiatrack.io.calibration_toml import read_calibration
+
+    cap = _copy(good_capture, tmp_path / "cap")
+    for cam_dir in sorted((cap / "extrinsics").iterdir()):
+        frames = sorted(cam_dir.glob("*.png"))
+        writer = cv2.VideoWriter(str(cap / "extrinsics" / f"{cam_dir.name}.avi"),
+                                 cv2.VideoWriter_fourcc(*"MJPG"), 10, (640, 480), False)
+        writer.set(cv2.VIDEOWRITER_PROP_QUALITY, 100)
+        for f in frames:
+            writer.write(cv2.imread(str(f), cv2.IMREAD_GRAYSCALE))
+        writer.release()
+        shutil.rmtree(cam_dir)
+    out = tmp_path / "c.toml"
+    assert _calibrate(cap, out) == 0
+    est = read_calibration(out)
+    truth = read_calibration(good_capture / "ground_truth" / "calibration.toml")
+    assert est.names == truth.names
+    for cam in est:
+        assert abs(cam.fx / truth.camera(cam.name).fx - 1) < 0.01
+    report = json.loads((tmp_path / "calibration_report.json").read_text())
+    assert set(report["frames"]) <= {f"{i:06d}" for i in range(8)}
+
+
+def test_command_is_recorded(good_capture, tmp_path):
+    out = tmp_path / "c.toml"
+    assert _calibrate(good_capture, out, "--loss", "cauchy") == 0
+    report = json.loads((tmp_path / "calibration_report.json").read_text())
+    assert report["command"].startswith("hiatrack -q calibrate ")
+    assert "--loss cauchy" in report["command"]
+    assert report["loss"] == "cauchy"
+
+
+def test_synth_overwrite_refuses_other_folders(tmp_path, capsys):
+    precious = tmp_path / "precious"
+    precious.mkdir()
+    (precious / "thesis.tex").write_text("do not delete")
+    assert main(["-q", "synth", "calibration", str(precious), "--overwrite"]) == 2
+    assert "not a synthetic capture" in capsys.readouterr().err
+    assert (precious / "thesis.tex").exists()

@@ -112,12 +112,17 @@ def random_rig(seed=0, dist_lengths=(5, 0, 4, 8, 12), world="cam0"):
     return CameraRig(tuple(cams), world=world)
 
 
+def written_dist(dist):
+    """What the writer stores: at least 5 coefficients (zeros appended)."""
+    d = np.asarray(dist, dtype=float)
+    return np.concatenate([d, np.zeros(5 - d.size)]) if d.size < 5 else d
+
+
 def assert_same_camera(a, b, *, rtol_R=0.0, atol_R=0.0):
     assert a.name == b.name
     assert a.size == b.size
     np.testing.assert_array_equal(a.K, b.K)
-    np.testing.assert_array_equal(a.dist, b.dist)
-    assert a.dist.shape == b.dist.shape
+    np.testing.assert_array_equal(written_dist(a.dist), written_dist(b.dist))
     np.testing.assert_allclose(a.R, b.R, rtol=rtol_R, atol=atol_R)
     np.testing.assert_array_equal(a.t, b.t)
 
@@ -245,7 +250,7 @@ def test_written_values_read_back_with_tomllib():
         assert table["size"] == list(cam.size)
         assert all(isinstance(s, int) for s in table["size"])
         assert table["matrix"] == cam.K.tolist()
-        assert table["distortions"] == cam.dist.tolist()
+        assert table["distortions"] == written_dist(cam.dist).tolist()
         assert table["rotation"] == cam.rvec.tolist()
         assert table["translation"] == cam.t.tolist()
         assert all(isinstance(v, float) for row in table["matrix"] for v in row)

@@ -11,7 +11,12 @@ import numpy as np
 import pytest
 
 from hiatrack.errors import HiatrackError
-from hiatrack.io.atomic import atomic_path, commit_all, write_bytes_atomic, write_text_atomic
+from hiatrack.io.atomic import (
+    atomic_path,
+    write_bytes_atomic,
+    write_text_atomic,
+    write_texts_atomic,
+)
 from hiatrack.io.frames import (
     FrameSource,
     camera_sources,
@@ -380,14 +385,22 @@ def test_atomic_files_get_the_usual_permissions(tmp_path):
     assert stat.S_IMODE((tmp_path / "b.bin").stat().st_mode) == plain
 
 
-def test_commit_all_moves_every_pending_file(tmp_path):
-    targets = [tmp_path / "a.txt", tmp_path / "b.txt"]
+def test_write_texts_atomic_writes_all(tmp_path):
+    targets = [tmp_path / "a.txt", tmp_path / "sub" / "b.txt"]
     targets[0].write_text("old")
-    pending = []
-    for i, target in enumerate(targets):
-        tmp = tmp_path / f".{target.name}.tmp"
-        tmp.write_text(f"new {i}")
-        pending.append((tmp, target))
-    commit_all(pending)
+    write_texts_atomic({targets[0]: "new 0", targets[1]: "new 1"})
     assert [t.read_text() for t in targets] == ["new 0", "new 1"]
-    assert files_in(tmp_path) == ["a.txt", "b.txt"]
+    assert files_in(tmp_path) == ["a.txt", "sub"]
+
+
+def test_write_texts_atomic_writes_none_on_failure(tmp_path):
+    """If one file cannot be written, none is replaced and no temporary
+    file is left behind."""
+    good = tmp_path / "a.txt"
+    good.write_text("old")
+    blocker = tmp_path / "blocker"
+    blocker.write_text("a file where a folder should be")
+    with pytest.raises(OSError):
+        write_texts_atomic({good: "new", blocker / "b.txt": "new"})
+    assert good.read_text() == "old"
+    assert files_in(tmp_path) == ["a.txt", "blocker"]
