@@ -56,6 +56,7 @@ bench: $(STAMP)
 
 experiments: $(STAMP)
 	$(PY) experiments/calibration_accuracy.py --fixture fixtures/calib-4cam
+	$(PY) experiments/opencv_agreement.py
 	$(PY) experiments/calibration_noise.py
 
 lint: $(STAMP)

@@ -139,27 +139,6 @@ def rotation_angle_deg(R_a: np.ndarray, R_b: np.ndarray) -> np.ndarray:
     return np.degrees(np.linalg.norm(matrix_to_rodrigues(rel), axis=-1))
 
 
-def mean_rotation(R: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
-    """Chordal L2 mean of rotations: the rotation nearest (Frobenius) to the
-    weighted sum of the matrices, by SVD projection onto SO(3).
-
-    Parameters
-    ----------
-    R : (N, 3, 3) float
-    weights : (N,) float, optional
-
-    Returns
-    -------
-    R_mean : (3, 3) float64
-    """
-    R = np.asarray(R, dtype=np.float64)
-    w = np.ones(len(R)) if weights is None else np.asarray(weights, dtype=np.float64)
-    M = np.einsum("n,nij->ij", w, R)
-    U, _, Vt = np.linalg.svd(M)
-    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))])
-    return U @ D @ Vt
-
-
 def compose(R_bc: np.ndarray, t_bc: np.ndarray, R_ab: np.ndarray, t_ab: np.ndarray):
     """Compose rigid transforms: ``(R_ac, t_ac)`` with
     ``x_c = R_bc (R_ab x_a + t_ab) + t_bc``.

@@ -17,7 +17,6 @@ from hiatrack.geometry import (
     invert,
     matrix_to_quaternion,
     matrix_to_rodrigues,
-    mean_rotation,
     quaternion_to_matrix,
     rodrigues_to_matrix,
     rotation_angle_deg,
@@ -241,63 +240,6 @@ def test_rotation_angle_deg_relative_perturbation_vectorized():
     assert out_right.shape == (n,)
     np.testing.assert_allclose(out_right, angles, atol=1e-9)
     np.testing.assert_allclose(out_left, angles, atol=1e-9)
-
-
-# -- mean_rotation ------------------------------------------------------------
-def test_mean_rotation_of_symmetric_perturbations_is_exact():
-    rng = np.random.default_rng(10)
-    R0 = rodrigues_to_matrix(np.array([0.4, -1.1, 2.0]))
-    deltas = random_rvecs(rng, 10, 0.0, 0.5)
-    Rs = np.concatenate([R0 @ rodrigues_to_matrix(deltas), R0 @ rodrigues_to_matrix(-deltas)])
-    mean = mean_rotation(Rs)
-    np.testing.assert_allclose(mean, R0, atol=1e-13)
-    assert_rotation(mean)
-
-
-def test_mean_rotation_of_noisy_rotations_is_near_truth():
-    rng = np.random.default_rng(11)
-    R0 = rodrigues_to_matrix(np.array([-2.0, 0.5, 0.7]))
-    sigma = np.radians(2.0)
-    n = 400
-    Rs = R0 @ rodrigues_to_matrix(rng.normal(scale=sigma, size=(n, 3)))
-    mean = mean_rotation(Rs)
-    assert_rotation(mean)
-    err = rotation_angle_deg(mean, R0)
-    # error of a mean of n draws: about sigma * sqrt(3 / n) = 0.17 deg
-    assert 0.0 < err < 5 * 2.0 * np.sqrt(3 / n)
-    # any single sample is much farther off on average
-    assert err < np.mean(rotation_angle_deg(Rs, R0)) / 5
-
-
-def test_mean_rotation_weights():
-    R1, R2 = rot_z(10.0), rot_x(80.0)
-    np.testing.assert_allclose(mean_rotation(np.stack([R1, R2]), weights=[1.0, 0.0]), R1,
-                               atol=1e-14)
-    # equal weights on two rotations about one axis: the halfway rotation
-    np.testing.assert_allclose(mean_rotation(np.stack([rot_z(10.0), rot_z(50.0)])), rot_z(30.0),
-                               atol=1e-14)
-    # weights 3 : 1 pull towards the first; the chordal mean of
-    # rotations about z by a and b with weights u, v is the angle of
-    # u e^{ia} + v e^{ib}
-    a, b = np.radians(0.0), np.radians(60.0)
-    expected = np.degrees(np.angle(3 * np.exp(1j * a) + np.exp(1j * b)))
-    np.testing.assert_allclose(
-        mean_rotation(np.stack([rot_z(0.0), rot_z(60.0)]), weights=[3.0, 1.0]), rot_z(expected),
-        atol=1e-14)
-
-
-def test_mean_rotation_single_and_identity():
-    R = rodrigues_to_matrix(np.array([0.1, 2.0, -0.3]))
-    np.testing.assert_allclose(mean_rotation(R[None]), R, atol=1e-14)
-    np.testing.assert_allclose(mean_rotation(np.stack([np.eye(3)] * 3)), np.eye(3), atol=1e-15)
-
-
-def test_mean_rotation_is_proper_even_when_the_sum_has_negative_determinant():
-    # half turns about x, y and z sum to diag(-1, -1, -1): the nearest
-    # orthogonal matrix is a reflection; the mean must still be a rotation.
-    Rs = np.stack([rot_x(180.0), np.diag([-1.0, 1, -1]), rot_z(180.0)])
-    mean = mean_rotation(Rs)
-    assert_rotation(mean, atol=1e-12)
 
 
 # -- compose / invert ---------------------------------------------------------

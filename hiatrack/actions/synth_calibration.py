@@ -74,7 +74,7 @@ def write_synthetic_capture(out: str | Path, capture, *, reference: str | None =
     The folder is assembled under a temporary name beside ``out`` and renamed
     into place at the end, so an interrupted run leaves no half capture.
     """
-    from hiatrack.io.board_toml import dumps_board
+    from hiatrack.io.board_toml import write_board
     from hiatrack.io.calibration_toml import dumps_calibration
     from hiatrack.io.frames import natural_key, write_image
     from hiatrack.synth.calibration import (
@@ -93,7 +93,7 @@ def write_synthetic_capture(out: str | Path, capture, *, reference: str | None =
     tmp.mkdir(parents=True)
     ext = "." + image_format.lower().lstrip(".")
     try:
-        (tmp / "board.toml").write_text(dumps_board(capture.board), encoding="utf-8")
+        write_board(tmp / "board.toml", capture.board)
         for cam, views in capture.intrinsics.items():
             for stem, img in views:
                 write_image(tmp / "intrinsics" / cam / f"{stem}{ext}", img,
