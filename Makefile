@@ -26,20 +26,29 @@ $(STAMP): pyproject.toml constraints.txt
 	$(PY) -m pip install --quiet -c constraints.txt -e '.[dev]'
 	touch $(STAMP)
 
-# Optional system packages. Debian's opencv-doc ships OpenCV's stereo
-# checkerboard photos, which a test calibrates (it is skipped without them).
-# Installed when we are root with apt; never fatal.
+# System packages, installed when we are root with apt (never fatal):
+# - libgl1 libegl1 (Mesa's software OpenGL through EGL): pyrender's offscreen
+#   renderer for the shaded overlays; without them those overlays report what
+#   is missing and everything else works.
+# - opencv-doc: OpenCV's stereo checkerboard photos, which a test calibrates
+#   (it is skipped without them).
+APT_INSTALL = DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-recommends
 system-deps:
-	@if [ ! -d /usr/share/doc/opencv-doc/examples/data ] && command -v apt-get >/dev/null 2>&1 \
-	    && [ "$$(id -u)" = 0 ]; then \
-	  echo "installing Debian's opencv-doc (OpenCV sample photos for a test)"; \
-	  DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-recommends opencv-doc >/dev/null 2>&1 \
-	  || { apt-get update -q >/dev/null 2>&1 && DEBIAN_FRONTEND=noninteractive \
-	       apt-get install -y -q --no-install-recommends opencv-doc >/dev/null 2>&1; } \
-	  || echo "note: could not install opencv-doc; its test will be skipped"; \
+	@if command -v apt-get >/dev/null 2>&1 && [ "$$(id -u)" = 0 ]; then \
+	  missing=""; \
+	  ldconfig -p | grep -q 'libEGL.so.1' && ldconfig -p | grep -q 'libGL.so.1' \
+	    && [ -n "$$(ls /usr/share/glvnd/egl_vendor.d/*mesa* 2>/dev/null)" ] \
+	    || missing="libgl1 libegl1 libegl-mesa0 libgl1-mesa-dri"; \
+	  [ -d /usr/share/doc/opencv-doc/examples/data ] || missing="$$missing opencv-doc"; \
+	  if [ -n "$$missing" ]; then \
+	    echo "installing system packages:$$missing"; \
+	    $(APT_INSTALL) $$missing >/dev/null 2>&1 \
+	    || { apt-get update -q >/dev/null 2>&1 && $(APT_INSTALL) $$missing >/dev/null 2>&1; } \
+	    || echo "note: could not install$$missing (shaded overlays / a photo test may be skipped)"; \
+	  fi; \
 	fi
 
-demo: $(STAMP)
+demo: $(STAMP) system-deps
 	$(HIATRACK) calibrate fixtures/calib-4cam -o $(OUT)/calib-4cam/calibration.toml \
 	    --epipolar-check $(OUT)/calib-4cam/epipolar
 	$(PY) experiments/calibration_accuracy.py $(OUT)/calib-4cam/calibration.toml \

@@ -22,6 +22,7 @@ from hiatrack.errors import HiatrackError
 #: name -> (module, attribute, one-line help shown by ``hiatrack --help``)
 COMMANDS = {
     "calibrate": ("cli.calibrate", "calibrate", "Calibrate a camera rig from board images."),
+    "model": ("cli.model", "model", "Body-model utilities: default model, mesh export."),
     "synth": ("cli.synth", "synth", "Make synthetic captures and recordings with ground truth."),
 }
 

@@ -43,6 +43,14 @@ PART_NAMES: tuple[str, ...] = (
 PART_LABELS = {name: k + 1 for k, name in enumerate(PART_NAMES)}
 N_PARTS = len(PART_NAMES)
 
+#: A display colour per part (RGB, 0-255), PART_NAMES order: skin for the
+#: head and neck, the torso blue, upper and lower limbs in contrasting colours.
+PART_COLORS_RGB: tuple[tuple[int, int, int], ...] = (
+    (231, 188, 160), (214, 170, 140), (52, 101, 164),
+    (237, 212, 0), (245, 121, 0), (138, 226, 52), (78, 154, 6),
+    (173, 127, 168), (117, 80, 123), (239, 41, 41), (164, 0, 0),
+)
+
 #: The shape of each part in ``model.json`` (left and right limbs share one).
 SHAPE_OF_PART = {
     "head": "head", "neck": "neck", "torso": "torso",
@@ -106,10 +114,10 @@ def pose_from_dict(values: dict, base=None, *, source: str = "pose") -> np.ndarr
     return pose
 
 
-def parse_pose_option(text: str, *, source: str = "--pose") -> np.ndarray:
+def parse_pose_option(text: str, *, base=None, source: str = "--pose") -> np.ndarray:
     """A pose from a command-line string: either 22 comma-separated numbers
     in FORMATS.md order, or ``name=value`` pairs separated by commas (the
-    others at rest, root at the origin)."""
+    others from ``base``, default the rest pose at the origin)."""
     text = text.strip()
     items = [s.strip() for s in text.split(",") if s.strip()]
     if items and all("=" in s for s in items):
@@ -117,7 +125,7 @@ def parse_pose_option(text: str, *, source: str = "--pose") -> np.ndarray:
         for s in items:
             name, value = s.split("=", 1)
             values[name.strip()] = value.strip()
-        return pose_from_dict(values, source=source)
+        return pose_from_dict(values, base, source=source)
     try:
         numbers = [float(s) for s in items]
     except ValueError:
