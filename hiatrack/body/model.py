@@ -66,7 +66,7 @@ SKELETON_LENGTHS = ("upper_arm_length", "lower_arm_length", "upper_leg_length",
 SKELETON_KEYS = SKELETON_VECTORS + SKELETON_LENGTHS
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True, eq=False)
 class Skeleton:
     """Every length and offset that places the joints (mm, torso frame at
     rest: x forward, y subject's left, z up).
@@ -113,6 +113,12 @@ class Skeleton:
                 raise HiatrackError(f"skeleton: {name} must be a positive length (mm), "
                                     f"got {value!r}")
             object.__setattr__(self, name, float(value))
+
+    def __eq__(self, other) -> bool:
+        return isinstance(other, Skeleton) and self.to_dict() == other.to_dict()
+
+    def __hash__(self) -> int:
+        return hash(str(self.to_dict()))
 
     def to_dict(self) -> dict:
         out = {name: [float(x) for x in getattr(self, name)] for name in SKELETON_VECTORS}
