@@ -41,7 +41,7 @@ def euler_zyz_to_matrix(phi, theta, psi) -> np.ndarray:
     return R
 
 
-def matrix_to_euler_zyz(R: np.ndarray, *, eps: float = 1e-9):
+def matrix_to_euler_zyz(R: np.ndarray):
     """Z-Y-Z Euler angles of rotation matrices (inverse of
     :func:`euler_zyz_to_matrix`).
 
@@ -49,26 +49,40 @@ def matrix_to_euler_zyz(R: np.ndarray, *, eps: float = 1e-9):
     ----------
     R : (*, 3, 3) float
         Rotation matrices.
-    eps : float
-        Below this ``sin θ`` the rotation is treated as gimbal-locked.
 
     Returns
     -------
     phi, theta, psi : (*,) float64, radians
         ``theta`` in [0, π], ``phi`` and ``psi`` in (-π, π]. At the gimbal
-        lock (``θ`` = 0 or π) only ``φ ± ψ`` is defined: ``phi`` is returned
-        as 0 and the whole rotation about z goes into ``psi``.
+        lock (``θ`` exactly 0 or π) only ``φ + ψ`` (or ``φ - ψ``) is defined:
+        ``phi`` is returned as 0 and the rotation about z goes into ``psi``.
+
+    Notes
+    -----
+    ``θ = atan2(hypot(R02, R12), R22)`` keeps full precision near 0 and π,
+    where ``arccos(R22)`` loses half the digits. Near θ = 0 the sum
+    ``φ + ψ = atan2(R10 - R01, R00 + R11)`` is well conditioned, near π the
+    difference ``φ - ψ = atan2(-(R10 + R01), R11 - R00)``; one of φ, ψ is
+    taken from the third column or row and the other from the sum or
+    difference, so a round trip is exact to rounding everywhere.
     """
     R = np.asarray(R, dtype=np.float64)
-    theta = np.arccos(np.clip(R[..., 2, 2], -1.0, 1.0))
     st = np.hypot(R[..., 0, 2], R[..., 1, 2])
-    locked = st < eps
-    phi = np.where(locked, 0.0, np.arctan2(R[..., 1, 2], R[..., 0, 2]))
-    psi_free = np.arctan2(R[..., 2, 1], -R[..., 2, 0])
-    # Locked at θ = 0: R = Rz(φ + ψ); at θ = π: R = Rz(φ) diag(-1, 1, -1) Rz(ψ),
-    # whose top-left block is [[-cos(ψ-φ)... ]]; with φ = 0: R00 = -cos ψ, R01 = sin ψ.
-    psi_lock0 = np.arctan2(R[..., 1, 0], R[..., 0, 0])
-    psi_lockpi = np.arctan2(R[..., 0, 1], -R[..., 0, 0])
-    psi_lock = np.where(R[..., 2, 2] > 0, psi_lock0, psi_lockpi)
-    psi = np.where(locked, psi_lock, psi_free)
-    return phi, theta, psi
+    theta = np.arctan2(st, R[..., 2, 2])
+    total = np.arctan2(R[..., 1, 0] - R[..., 0, 1], R[..., 0, 0] + R[..., 1, 1])  # φ + ψ
+    diff = np.arctan2(-(R[..., 1, 0] + R[..., 0, 1]), R[..., 1, 1] - R[..., 0, 0])  # φ - ψ
+    upper = R[..., 2, 2] >= 0
+    phi_col = np.arctan2(R[..., 1, 2], R[..., 0, 2])
+    psi_row = np.arctan2(R[..., 2, 1], -R[..., 2, 0])
+    phi = np.where(upper, phi_col, diff + psi_row)
+    psi = np.where(upper, total - phi_col, psi_row)
+    locked = st == 0.0
+    phi = np.where(locked, 0.0, phi)
+    psi = np.where(locked, np.where(upper, total, -diff), psi)
+    return _wrap(phi), theta, _wrap(psi)
+
+
+def _wrap(angle):
+    """Angles into (-π, π]."""
+    out = np.mod(angle + np.pi, 2 * np.pi) - np.pi
+    return np.where(out <= -np.pi, out + 2 * np.pi, out)

@@ -73,6 +73,8 @@ class JointLimits:
         return np.array([lim.high for lim in self.limits])
 
     def __getitem__(self, name: str) -> JointLimit:
+        if name not in POSE_INDEX:
+            raise HiatrackError(f"joint limits: unknown pose parameter {name!r}")
         return self.limits[POSE_INDEX[name]]
 
     def contains(self, poses: np.ndarray) -> np.ndarray:

@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 
 import numpy as np
 
@@ -102,14 +103,22 @@ class Skeleton:
 
     def __post_init__(self):
         for name in SKELETON_VECTORS:
-            value = np.array(getattr(self, name), dtype=np.float64)
-            if value.shape != (3,) or not np.all(np.isfinite(value)):
-                raise HiatrackError(f"skeleton: {name} must be 3 finite numbers (mm)")
+            raw = getattr(self, name)
+            try:
+                if any(isinstance(x, bool) for x in np.ravel(np.asarray(raw, dtype=object))):
+                    raise TypeError
+                value = np.array(raw, dtype=np.float64)
+            except (TypeError, ValueError):
+                value = None
+            if value is None or value.shape != (3,) or not np.all(np.isfinite(value)):
+                raise HiatrackError(f"skeleton: {name} must be 3 finite numbers (mm), "
+                                    f"got {raw!r}")
             value.setflags(write=False)
             object.__setattr__(self, name, value)
         for name in SKELETON_LENGTHS:
             value = getattr(self, name)
-            if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+            if (isinstance(value, bool) or not isinstance(value, numbers.Real)
+                    or not math.isfinite(value) or value <= 0):
                 raise HiatrackError(f"skeleton: {name} must be a positive length (mm), "
                                     f"got {value!r}")
             object.__setattr__(self, name, float(value))
@@ -137,8 +146,6 @@ class Skeleton:
             return cls(**values)
         except HiatrackError as exc:
             raise HiatrackError(f"{source}: {exc}") from None
-        except (TypeError, ValueError):
-            raise HiatrackError(f"{source}: offsets must be 3 numbers, lengths numbers") from None
 
 
 @dataclasses.dataclass(frozen=True)

@@ -102,15 +102,20 @@ def pose_from_dict(values: dict, base=None, *, source: str = "pose") -> np.ndarr
     (default the rest pose at the origin). Unknown names are an error naming
     them and ``source``."""
     pose = rest_pose() if base is None else np.array(base, dtype=np.float64)
+    if pose.shape != (N_POSE,):
+        raise ValueError(f"base pose must have shape ({N_POSE},), got {pose.shape}")
     unknown = sorted(set(values) - set(POSE_NAMES))
     if unknown:
         raise HiatrackError(f"{source}: unknown pose parameter(s) {', '.join(unknown)}; "
                             f"known: {', '.join(POSE_NAMES)}")
     for name, value in values.items():
         try:
-            pose[POSE_INDEX[name]] = float(value)
+            number = float(value)
         except (TypeError, ValueError):
-            raise HiatrackError(f"{source}: {name} must be a number, got {value!r}") from None
+            number = None
+        if number is None or isinstance(value, bool) or not np.isfinite(number):
+            raise HiatrackError(f"{source}: {name} must be a finite number, got {value!r}")
+        pose[POSE_INDEX[name]] = number
     return pose
 
 
@@ -123,8 +128,10 @@ def parse_pose_option(text: str, *, base=None, source: str = "--pose") -> np.nda
     if items and all("=" in s for s in items):
         values = {}
         for s in items:
-            name, value = s.split("=", 1)
-            values[name.strip()] = value.strip()
+            name, value = (x.strip() for x in s.split("=", 1))
+            if name in values:
+                raise HiatrackError(f"{source}: {name} is given twice")
+            values[name] = value
         return pose_from_dict(values, base, source=source)
     try:
         numbers = [float(s) for s in items]
@@ -133,4 +140,6 @@ def parse_pose_option(text: str, *, base=None, source: str = "--pose") -> np.nda
                             f"got {text!r}") from None
     if len(numbers) != N_POSE:
         raise HiatrackError(f"{source}: expected {N_POSE} numbers, got {len(numbers)}")
+    if not np.all(np.isfinite(numbers)):
+        raise HiatrackError(f"{source}: every number must be finite")
     return np.array(numbers)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 
 import numpy as np
 
@@ -54,7 +55,8 @@ class SuperQuadric:
     def __post_init__(self):
         for name in PARAMETER_NAMES:
             value = getattr(self, name)
-            if not isinstance(value, (int, float)) or not math.isfinite(value):
+            if (isinstance(value, bool) or not isinstance(value, numbers.Real)
+                    or not math.isfinite(value)):
                 raise HiatrackError(f"super-quadric parameter {name} must be a finite number, "
                                     f"got {value!r}")
             object.__setattr__(self, name, float(value))
@@ -132,7 +134,8 @@ class SuperQuadric:
         u = np.linspace(-np.pi / 2, np.pi / 2, n_u)[1:-1]
         v = -np.pi + 2 * np.pi * np.arange(n_v) / n_v
         rings = self.surface(u[:, None], v[None, :]).reshape(-1, 3)
-        poles = self.surface(np.array([-np.pi / 2, np.pi / 2]), np.zeros(2))
+        # Exactly on the axis: cos(π/2) is 6e-17, whose power e1 is not small.
+        poles = np.array([[0.0, 0.0, -self.a * self.a3], [0.0, 0.0, self.a * self.a3]])
         return np.concatenate([poles[:1], rings, poles[1:]])
 
     def inside_outside(self, points_part: np.ndarray) -> np.ndarray:

@@ -59,7 +59,7 @@ def loads_model(text: str, source: str = "<model>") -> BodyModel:
     if doc.get("format") != FORMAT:
         raise HiatrackError(f"{source}: format must be {FORMAT!r}, got {doc.get('format')!r}")
     version = doc.get("format_version")
-    if version != FORMAT_VERSION:
+    if type(version) is not int or version != FORMAT_VERSION:
         raise HiatrackError(f"{source}: format_version {version!r} is not supported "
                             f"(this hiatrack reads {FORMAT_VERSION})")
     if doc.get("units", "mm") != "mm":

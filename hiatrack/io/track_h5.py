@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import uuid
 from pathlib import Path
 
 import numpy as np
@@ -124,8 +125,12 @@ def write_track(path: str | Path, frames, poses, joints, *, score=None, status=N
         raise ValueError(f"inconsistent shapes: frames {frames.shape}, poses {poses.shape}, "
                          f"joints {joints.shape}")
     score, status, evaluations = _defaults(K, T, score, status, evaluations)
+    for name, value in (("score", score), ("status", status), ("evaluations", evaluations)):
+        if value.shape != (K, T):
+            raise ValueError(f"inconsistent shapes: {name} {value.shape}, expected {(K, T)}")
     path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
     try:
         with h5py.File(tmp, "w") as h5:
             _root_attrs(h5, calibration_text=calibration_text, model_text=model_text, fps=fps,
@@ -167,8 +172,12 @@ class TrackWriter:
         self.path = Path(path)
         self.n_humans = int(n_humans)
         if resume and self.path.exists():
-            self._h5 = h5py.File(self.path, "a")
-            if self._h5.attrs.get("format") != FORMAT:
+            try:
+                self._h5 = h5py.File(self.path, "a")
+            except OSError as exc:
+                raise HiatrackError(f"{self.path}: not an HDF5 file ({exc}); cannot resume") \
+                    from None
+            if self._h5.attrs.get("format") != FORMAT or "humans" not in self._h5:
                 self._h5.close()
                 raise HiatrackError(f"{self.path}: not a hiatrack track file; cannot resume")
             found = len(self._h5["humans"])
@@ -176,7 +185,9 @@ class TrackWriter:
                 self._h5.close()
                 raise HiatrackError(f"{self.path}: holds {found} humans, not {self.n_humans}; "
                                     "cannot resume")
+            self._truncate_to_complete_rows()
         else:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
             self._h5 = h5py.File(self.path, "w")
             _root_attrs(self._h5, calibration_text=calibration_text, model_text=model_text,
                         fps=fps, command=command)
@@ -195,6 +206,20 @@ class TrackWriter:
                     g.create_dataset(name, shape=(0,), maxshape=(None,), dtype=dtype,
                                      chunks=(256,))
             self._h5.flush()
+
+    def _truncate_to_complete_rows(self) -> None:
+        # An append interrupted midway can leave some datasets one row longer
+        # than /frames (which grows last): cut every dataset back to the
+        # rows that were completed.
+        h5 = self._h5
+        datasets = [h5["frames"]] + [h5[f"humans/{k}/{name}"] for k in range(self.n_humans)
+                                     for name in ("pose", "joints", "score", "status",
+                                                  "evaluations")]
+        n = min(ds.shape[0] for ds in datasets)
+        for ds in datasets:
+            if ds.shape[0] != n:
+                ds.resize((n,) + ds.shape[1:])
+        h5.flush()
 
     @property
     def frames_done(self) -> np.ndarray:
@@ -221,8 +246,7 @@ class TrackWriter:
             None if evaluations is None else np.reshape(evaluations, (-1, 1))))
         h5 = self._h5
         n = h5["frames"].shape[0]
-        h5["frames"].resize((n + 1,))
-        h5["frames"][n] = int(frame)
+        # Per-human rows first, /frames last: a row counts once /frames holds it.
         for k in range(self.n_humans):
             g = h5[f"humans/{k}"]
             for name, value in (("pose", poses[k]), ("joints", joints[k]), ("score", score[k]),
@@ -230,6 +254,8 @@ class TrackWriter:
                 ds = g[name]
                 ds.resize((n + 1,) + ds.shape[1:])
                 ds[n] = value
+        h5["frames"].resize((n + 1,))
+        h5["frames"][n] = int(frame)
         h5.flush()
 
     def close(self) -> None:
@@ -266,8 +292,18 @@ def read_track(path: str | Path) -> Track:
             if [int(k) for k in keys] != list(range(len(keys))):
                 raise HiatrackError(f"{path}: /humans must hold groups 0, 1, …")
 
+            T = frames.shape[0]
+            tails = {"pose": (N_POSE,), "joints": (N_JOINTS, 3)}
+
             def stack(name, dtype):
-                return np.stack([humans[k][name][()] for k in keys]).astype(dtype)
+                rows = [humans[k][name][()] for k in keys]
+                for k, row in zip(keys, rows):
+                    if row.shape != (T,) + tails.get(name, ()):
+                        raise HiatrackError(f"{path}: /humans/{k}/{name} has shape {row.shape}, "
+                                            f"expected {(T,) + tails.get(name, ())}")
+                if not rows:
+                    return np.zeros((0, T) + tails.get(name, ()), dtype)
+                return np.stack(rows).astype(dtype)
 
             poses = stack("pose", np.float64)
             joints = stack("joints", np.float64)
@@ -280,9 +316,6 @@ def read_track(path: str | Path) -> Track:
             raise HiatrackError(f"{path}: missing dataset ({exc})") from None
         if tuple(names) != POSE_NAMES:
             raise HiatrackError(f"{path}: /pose_names differ from FORMATS.md's pose vector")
-        T = frames.shape[0]
-        if poses.shape[1:] != (T, N_POSE) or joints.shape[1:] != (T, N_JOINTS, 3):
-            raise HiatrackError(f"{path}: datasets disagree on the number of frames")
         attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in h5.attrs.items()}
         attrs = {k: (v.item() if isinstance(v, np.generic) else v) for k, v in attrs.items()}
     return Track(frames, poses, joints, score, status, evaluations, attrs)
