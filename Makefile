@@ -10,7 +10,7 @@ OUT    ?= out
 STAMP   = $(VENV)/.installed
 PYTEST_JOBS ?= auto
 
-.PHONY: all demo test fixtures bench experiments lint system-deps clean help
+.PHONY: all demo test fixtures bench experiments figures lint system-deps clean help
 
 help:
 	@echo "make demo         set up, then calibrate the bundled synthetic rig (results in $(OUT)/)"
@@ -18,6 +18,7 @@ help:
 	@echo "make fixtures     regenerate fixtures/ bit for bit"
 	@echo "make bench        speed figures"
 	@echo "make experiments  accuracy figures against ground truth"
+	@echo "make figures      redraw the documentation figures (docs/figures/)"
 	@echo "make lint         ruff"
 
 $(STAMP): pyproject.toml constraints.txt
@@ -67,6 +68,9 @@ experiments: $(STAMP)
 	$(PY) experiments/calibration_accuracy.py --fixture fixtures/calib-4cam
 	$(PY) experiments/opencv_agreement.py
 	$(PY) experiments/calibration_noise.py
+
+figures: $(STAMP) system-deps
+	$(PY) docs/make_figures.py
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check hiatrack cli tests bench experiments fixtures

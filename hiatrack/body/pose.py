@@ -43,12 +43,21 @@ PART_NAMES: tuple[str, ...] = (
 PART_LABELS = {name: k + 1 for k, name in enumerate(PART_NAMES)}
 N_PARTS = len(PART_NAMES)
 
-#: A display colour per part (RGB, 0-255), PART_NAMES order: skin for the
-#: head and neck, the torso blue, upper and lower limbs in contrasting colours.
+#: A display colour per part (RGB, 0-255), PART_NAMES order: the left and
+#: right limbs, and the upper and lower part of each, in contrasting colours.
+#: Used by mesh export, overlays and shaded renderings.
 PART_COLORS_RGB: tuple[tuple[int, int, int], ...] = (
-    (231, 188, 160), (214, 170, 140), (52, 101, 164),
-    (237, 212, 0), (245, 121, 0), (138, 226, 52), (78, 154, 6),
-    (173, 127, 168), (117, 80, 123), (239, 41, 41), (164, 0, 0),
+    (255, 215, 0),    # head: gold
+    (255, 140, 0),    # neck: orange
+    (70, 130, 180),   # torso: steel blue
+    (220, 20, 60),    # l_upper_arm: crimson
+    (255, 105, 180),  # l_lower_arm: pink
+    (34, 139, 34),    # r_upper_arm: forest green
+    (144, 238, 144),  # r_lower_arm: light green
+    (138, 43, 226),   # l_upper_leg: violet
+    (186, 150, 255),  # l_lower_leg: lavender
+    (0, 139, 139),    # r_upper_leg: dark cyan
+    (64, 224, 208),   # r_lower_leg: turquoise
 )
 
 #: The shape of each part in ``model.json`` (left and right limbs share one).
