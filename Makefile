@@ -63,6 +63,7 @@ fixtures: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) bench/bench_calibration.py
+	$(PY) bench/bench_synthesis.py
 
 experiments: $(STAMP)
 	$(PY) experiments/calibration_accuracy.py --fixture fixtures/calib-4cam

@@ -1,0 +1,73 @@
+"""``make bench``: synthesized views per second (hiatrack.render.synthesis).
+
+Full-body views (``Synthesizer.render``) and one-limb-changed views
+(``Synthesizer.render_changed`` with a batch of arm hypotheses) on the
+4-camera room-corner rig at 320x240 and 640x480, single process. The
+issue's target is >= 20,000 one-limb-changed views/s (a 1,100-hypothesis
+4-view frame in 0.25 s).
+
+Usage: python bench/bench_synthesis.py [--batch N] [--repeat N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _best(fn, repeat):
+    times = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return min(times), sorted(times)[len(times) // 2]
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--batch", type=int, default=100, help="arm hypotheses per call")
+    ap.add_argument("--repeat", type=int, default=20)
+    args = ap.parse_args(argv)
+
+    sys.path.insert(0, str(ROOT))
+    import numpy as np
+
+    from hiatrack.body import default_model, rest_pose
+    from hiatrack.render.synthesis import Synthesizer
+    from hiatrack.synth.rig import RigSpec, corner_rig
+
+    model = default_model()
+    base = rest_pose((0.0, 0.0, model.standing_root_z()))
+    base[6], base[9], base[10], base[13] = 40.0, 30.0, 20.0, 20.0
+    rng = np.random.default_rng(1)
+    hyp = np.repeat(base[None], args.batch, axis=0)
+    hyp[:, 6:10] += rng.uniform(-15.0, 15.0, (args.batch, 4))   # l_arm within +-15 deg
+    hyp[:, 6] = np.abs(hyp[:, 6])
+    hyp[:, 9] = np.abs(hyp[:, 9])
+    print(f"{'rig':>10} {'what':>26} {'ms/call':>9} {'views/s':>9}")
+    for size in ((320, 240), (640, 480)):
+        rig = corner_rig(RigSpec(size=size), rng=np.random.default_rng(0))
+        synth = Synthesizer(model, rig.cameras)
+        n_cam = len(rig)
+        synth.render(base)
+        best, _ = _best(lambda s=synth: s.render(base), args.repeat)
+        print(f"{size[0]}x{size[1]:<4} {'render (full body)':>26} {best * 1e3:9.2f} "
+              f"{n_cam / best:9.0f}")
+        synth.render_changed(base, 0, "l_arm", hyp)          # warm: base cached
+        best, _ = _best(lambda s=synth: s.render_changed(base, 0, "l_arm", hyp), args.repeat)
+        what = f"render_changed ({args.batch} arm)"
+        print(f"{size[0]}x{size[1]:<4} {what:>26} {best * 1e3:9.2f} "
+              f"{n_cam * args.batch / best:9.0f}")
+        frame = best / args.batch * 1100
+        print(f"{'':>10} {'-> 1,100-hypothesis frame':>26} {frame * 1e3:9.1f} ms "
+              f"(target 250 ms)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
