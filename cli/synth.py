@@ -98,3 +98,115 @@ def calibration(ctx, out, board_type, columns, rows, square, marker, dictionary,
             capture.rig)
         click.echo(f"{out}: {len(capture.rig)} cameras, {n} images, board "
                    f"{capture.board.describe()}; truth in {out / 'ground_truth'}")
+
+
+def _positive_size(ctx, param, value):
+    return None if value is None else _size(ctx, param, value)
+
+
+@synth.command("recording", context_settings={"max_content_width": 100})
+@click.argument("out", type=click.Path(path_type=Path, file_okay=False))
+@click.option("--motion", default="two-elbow-rotation", show_default=True, metavar="NAME|FILE",
+              help="A built-in motion (two-elbow-rotation, turn-walk, wave, handshake) or a "
+                   "motion file (TOML, see docs/motions.md).")
+@click.option("--frames", type=click.IntRange(min=1), default=None,
+              help="Length of a built-in motion [default: its own, 20-40 frames].")
+@click.option("--fps", type=click.FloatRange(min=0, min_open=True), default=None,
+              help="Frame rate of a built-in motion [default: 25].")
+@click.option("--model", "model_file", type=click.Path(path_type=Path, dir_okay=False),
+              default=None, help="Body model (model.json) [default: the default adult].")
+@click.option("--calibration", "calibration_file",
+              type=click.Path(path_type=Path, dir_okay=False), default=None,
+              help="Cameras (calibration.toml) with a floor world frame (+Z up) [default: "
+                   "4 cameras in the corners of a 6 m room].")
+@click.option("--size", default=None, callback=_positive_size,
+              help="Image size WIDTHxHEIGHT of the built-in cameras [default: 640x480].")
+@click.option("--no-distortion", is_flag=True, help="Ideal lenses in the built-in cameras.")
+@click.option("--supersample", type=click.IntRange(min=1, max=8), default=1, show_default=True,
+              help="Rays per pixel side (anti-aliasing; slow).")
+@click.option("--blur", type=click.FloatRange(min=0), default=0.7, show_default=True,
+              help="Optical blur, pixels (Gaussian sigma).")
+@click.option("--noise", type=click.FloatRange(min=0), default=2.0, show_default=True,
+              help="Sensor noise, grey levels (standard deviation).")
+@click.option("--motion-blur", type=click.IntRange(min=1, max=16), default=1,
+              show_default=True, help="Renders averaged per frame (1: no motion blur).")
+@click.option("--shutter", type=click.FloatRange(min=0, max=1), default=0.5, show_default=True,
+              help="Exposure time as a fraction of the frame interval (with --motion-blur).")
+@click.option("--camera-error-deg", type=click.FloatRange(min=0), default=0.0,
+              show_default=True,
+              help="Render with every camera turned by this angle (random axis); the "
+                   "recording keeps the true calibration.")
+@click.option("--camera-error-mm", type=click.FloatRange(min=0), default=0.0,
+              show_default=True,
+              help="Render with every camera moved by this distance (random direction).")
+@click.option("--format", "image_format", type=click.Choice(["jpg", "png"]), default="jpg",
+              show_default=True, help="Frame file format (backgrounds are PNG).")
+@click.option("--jpeg-quality", type=click.IntRange(50, 100), default=90, show_default=True,
+              help="JPEG quality with --format jpg.")
+@click.option("--frames-range", default=None, metavar="START:STOP",
+              help="Write only these frames' images (STOP exclusive), e.g. to check a "
+                   "bundled fixture quickly; the ground truth is written in full.")
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
+              help="Random seed: the same seed gives the same recording, bit for bit.")
+@click.option("--overwrite", is_flag=True, help="Replace OUT if it is a synthetic folder.")
+@click.pass_context
+def recording(ctx, out, motion, frames, fps, model_file, calibration_file, size, no_distortion,
+              supersample, blur, noise, motion_blur, shutter, camera_error_deg,
+              camera_error_mm, image_format, jpeg_quality, frames_range, seed, overwrite):
+    """Render a multi-view recording of people moving in a cluttered room
+    into OUT (FORMATS.md "Recording"), with the true poses in
+    OUT/ground_truth/track.h5.
+    """
+    from hiatrack.actions.synth_recording import RecordingSettings, write_recording
+    from hiatrack.errors import HiatrackError
+
+    if calibration_file is not None and (size is not None or no_distortion):
+        raise HiatrackError("--size and --no-distortion apply to the built-in cameras, not "
+                            f"to {calibration_file}")
+    settings = RecordingSettings(
+        motion=motion, frames=frames, fps=fps,
+        model=None if model_file is None else str(model_file),
+        calibration=None if calibration_file is None else str(calibration_file),
+        size=size or (640, 480), distortion=not no_distortion, supersample=supersample,
+        blur=blur, noise=noise, motion_blur=motion_blur, shutter=shutter,
+        camera_error_deg=camera_error_deg, camera_error_mm=camera_error_mm,
+        image_format=image_format, jpeg_quality=jpeg_quality, seed=seed)
+    path = write_recording(out, settings, frames_range=frames_range, overwrite=overwrite,
+                           progress=ctx.obj["progress"])
+    if not ctx.obj["quiet"]:
+        from hiatrack.io.calibration_toml import read_calibration
+
+        cams = read_calibration(path / "calibration.toml").names
+        n = len(list((path / cams[0]).iterdir()))
+        click.echo(f"{out}: {len(cams)} cameras x {n} frames; truth in "
+                   f"{out / 'ground_truth' / 'track.h5'}")
+
+
+@synth.command("acquisition", context_settings={"max_content_width": 100})
+@click.argument("out", type=click.Path(path_type=Path, file_okay=False))
+@click.option("--model", "model_file", type=click.Path(path_type=Path, dir_okay=False),
+              default=None, help="Body model (model.json) [default: the default adult].")
+@click.option("--size", default="640x480", show_default=True, callback=_size,
+              help="Image size WIDTHxHEIGHT.")
+@click.option("--blur", type=click.FloatRange(min=0), default=0.7, show_default=True,
+              help="Optical blur, pixels (Gaussian sigma).")
+@click.option("--noise", type=click.FloatRange(min=0), default=2.0, show_default=True,
+              help="Sensor noise, grey levels (standard deviation).")
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
+              help="Random seed (room, clothes, noise).")
+@click.option("--overwrite", is_flag=True, help="Replace OUT if it is a synthetic folder.")
+@click.pass_context
+def acquisition(ctx, out, model_file, size, blur, noise, seed, overwrite):
+    """Render the two model-acquisition views (FORMATS.md "Model acquisition
+    views") of a body model into OUT: FRONT and SIDE images with part
+    labels, the subject upright with the upper arms raised 25 degrees
+    sideways; the true model in OUT/ground_truth/model.json.
+    """
+    from hiatrack.actions.synth_recording import AcquisitionSettings, write_acquisition
+
+    settings = AcquisitionSettings(model=None if model_file is None else str(model_file),
+                                   size=size, blur=blur, noise=noise, seed=seed)
+    write_acquisition(out, settings, overwrite=overwrite)
+    if not ctx.obj["quiet"]:
+        click.echo(f"{out}: FRONT and SIDE views with labels; truth in "
+                   f"{out / 'ground_truth' / 'model.json'}")

@@ -20,7 +20,12 @@ def _load_maker():
     return mod
 
 
-@pytest.mark.parametrize("name", sorted(_load_maker().CALIBRATION_FIXTURES))
+_MAKER = _load_maker()
+ALL_FIXTURES = sorted({**_MAKER.CALIBRATION_FIXTURES, **_MAKER.RECORDING_FIXTURES,
+                       **_MAKER.ACQUISITION_FIXTURES})
+
+
+@pytest.mark.parametrize("name", ALL_FIXTURES)
 def test_fixture_regenerates_bit_for_bit(tmp_path: Path, name: str):
     import cv2
     import numpy as np
@@ -30,7 +35,7 @@ def test_fixture_regenerates_bit_for_bit(tmp_path: Path, name: str):
     here = {"numpy": np.__version__, "opencv": cv2.__version__}
     if made_with != here:  # make installs the pinned versions (constraints.txt)
         pytest.skip(f"fixture made with {made_with}, this environment has {here}")
-    made = _load_maker().make(tmp_path, only=name)
+    made = _MAKER.make(tmp_path, only=name)
     assert made == [tmp_path / name]
     committed = FIXTURES / name
     new_files = sorted(p.relative_to(made[0]) for p in made[0].rglob("*") if p.is_file())

@@ -4,21 +4,42 @@
 from __future__ import annotations
 
 import datetime as _dt
+import os
 import shlex
 import sys
 
 from hiatrack import __version__
+from hiatrack.errors import HiatrackError
 
 
 def provenance(fmt: str, version: int, command: str | None = None) -> dict:
-    """The provenance fields of an output file."""
+    """The provenance fields of an output file.
+
+    ``created`` is the current time, or the time given by the environment
+    variable ``SOURCE_DATE_EPOCH`` (seconds since 1970, UTC) when it is set:
+    the reproducible-builds convention, which ``make fixtures`` uses so that
+    regenerated files are identical bit for bit.
+    """
     return {
         "format": fmt,
         "format_version": int(version),
         "hiatrack_version": __version__,
-        "created": _dt.datetime.now(_dt.timezone.utc).astimezone().isoformat(timespec="seconds"),
+        "created": created_timestamp(),
         "command": command if command is not None else current_command(),
     }
+
+
+def created_timestamp() -> str:
+    """ISO 8601 time stamp: now, or ``SOURCE_DATE_EPOCH`` (UTC) when set."""
+    epoch = os.environ.get("SOURCE_DATE_EPOCH")
+    if epoch:
+        try:
+            when = _dt.datetime.fromtimestamp(int(epoch), _dt.timezone.utc)
+        except (ValueError, OverflowError, OSError):
+            raise HiatrackError(f"SOURCE_DATE_EPOCH={epoch!r} is not a number of seconds") \
+                from None
+        return when.isoformat(timespec="seconds")
+    return _dt.datetime.now(_dt.timezone.utc).astimezone().isoformat(timespec="seconds")
 
 
 def current_command() -> str:
