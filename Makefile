@@ -54,6 +54,10 @@ demo: $(STAMP) system-deps
 	    --epipolar-check $(OUT)/calib-4cam/epipolar
 	$(PY) experiments/calibration_accuracy.py $(OUT)/calib-4cam/calibration.toml \
 	    fixtures/calib-4cam/ground_truth/calibration.toml
+	$(HIATRACK) model default $(OUT)/model.json
+	$(HIATRACK) model export $(OUT)/model.json $(OUT)/body.glb \
+	    --pose 'l_shoulder_elevation=90,l_elbow_flexion=90,l_shoulder_twist=-90'
+	$(PY) experiments/synthesis_on_recordings.py --out $(OUT)/synthesis
 
 test: $(STAMP) system-deps
 	$(PY) -m pytest -n $(PYTEST_JOBS) -q
@@ -69,6 +73,7 @@ experiments: $(STAMP)
 	$(PY) experiments/calibration_accuracy.py --fixture fixtures/calib-4cam
 	$(PY) experiments/opencv_agreement.py
 	$(PY) experiments/calibration_noise.py
+	$(PY) experiments/synthesis_on_recordings.py --out $(OUT)/synthesis
 
 figures: $(STAMP) system-deps
 	$(PY) docs/make_figures.py
