@@ -39,6 +39,27 @@ def foreground(image, background, threshold=60):
     return diff > threshold
 
 
+def shaded_first_frame(rec, model, poses, images, path):
+    """The shaded mesh (pyrender) over the first frame of every camera."""
+    import cv2
+
+    from hiatrack.errors import HiatrackError
+    from hiatrack.render.mosaic import mosaic
+    from hiatrack.render.shaded import ShadedRenderer
+
+    try:
+        with ShadedRenderer() as renderer:
+            tiles = []
+            for camera, image in zip(rec.rig.cameras, images):
+                for pose in poses:
+                    image = renderer.overlay(image, model, pose, camera, alpha=0.7)
+                tiles.append(image)
+    except HiatrackError as exc:  # no OpenGL on this machine: say so, go on
+        print(f"note: no shaded overlay: {exc}")
+        return
+    cv2.imwrite(str(path), mosaic(tiles, rec.rig.names))
+
+
 def run(recording: Path, out: Path) -> dict:
     import cv2
 
@@ -80,6 +101,9 @@ def run(recording: Path, out: Path) -> dict:
             writer.write(frame)
             if t == 0:
                 cv2.imwrite(str(out / f"{recording.name}_overlay_000.png"), frame)
+                shaded_first_frame(rec, model, track.poses[:, 0], [f[0][2] for f in
+                                                                   frames.values()],
+                                   out / f"{recording.name}_shaded_000.png")
     ious = np.array(ious)
     return {"recording": recording.name, "views": len(ious), "mean_iou": float(ious.mean()),
             "min_iou": float(ious.min()), "video": str(video)}
