@@ -6,7 +6,12 @@ Full-body views (``Synthesizer.render``) and one-limb-changed views
 issue's target is >= 20,000 one-limb-changed views/s (a 1,100-hypothesis
 4-view frame in 0.25 s).
 
-Usage: python bench/bench_synthesis.py [--batch N] [--repeat N]
+Two bases: the left arm raised 40 degrees sideways (the headline figure),
+and hanging beside the torso ("hanging"), where the arm's silhouette lies
+over the torso's in the oblique views and the upper arm's top is inside the
+torso, so that most of its pixels need a per-pixel depth test.
+
+Usage: python bench/bench_synthesis.py [--batch N] [--repeat N] [--size WxH]
 """
 
 from __future__ import annotations
@@ -32,7 +37,11 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--batch", type=int, default=100, help="arm hypotheses per call")
     ap.add_argument("--repeat", type=int, default=20)
+    ap.add_argument("--size", action="append", default=None,
+                    help="image size WxH (repeatable; default 320x240 and 640x480)")
     args = ap.parse_args(argv)
+    sizes = ([tuple(int(v) for v in s.split("x")) for s in args.size] if args.size
+             else [(320, 240), (640, 480)])
 
     sys.path.insert(0, str(ROOT))
     import numpy as np
@@ -44,28 +53,38 @@ def main(argv=None) -> int:
     model = default_model()
     base = rest_pose((0.0, 0.0, model.standing_root_z()))
     base[6], base[9], base[10], base[13] = 40.0, 30.0, 20.0, 20.0
-    rng = np.random.default_rng(1)
-    hyp = np.repeat(base[None], args.batch, axis=0)
-    hyp[:, 6:10] += rng.uniform(-15.0, 15.0, (args.batch, 4))   # l_arm within +-15 deg
-    hyp[:, 6] = np.abs(hyp[:, 6])
-    hyp[:, 9] = np.abs(hyp[:, 9])
-    print(f"{'rig':>10} {'what':>26} {'ms/call':>9} {'views/s':>9}")
-    for size in ((320, 240), (640, 480)):
+    hanging = rest_pose((0.0, 0.0, model.standing_root_z()))
+    hanging[9], hanging[13] = 30.0, 20.0
+
+    def arm_hypotheses(pose, seed):
+        rng = np.random.default_rng(seed)
+        hyp = np.repeat(pose[None], args.batch, axis=0)
+        hyp[:, 6:10] += rng.uniform(-15.0, 15.0, (args.batch, 4))   # l_arm within +-15 deg
+        hyp[:, 6] = np.abs(hyp[:, 6])
+        hyp[:, 9] = np.abs(hyp[:, 9])
+        return hyp
+
+    hyp, hyp_hanging = arm_hypotheses(base, 1), arm_hypotheses(hanging, 2)
+    print(f"{'rig':>10} {'what':>34} {'ms/call':>9} {'views/s':>9}")
+    for size in sizes:
         rig = corner_rig(RigSpec(size=size), rng=np.random.default_rng(0))
         synth = Synthesizer(model, rig.cameras)
         n_cam = len(rig)
         synth.render(base)
         best, _ = _best(lambda s=synth: s.render(base), args.repeat)
-        print(f"{size[0]}x{size[1]:<4} {'render (full body)':>26} {best * 1e3:9.2f} "
+        print(f"{size[0]}x{size[1]:<4} {'render (full body)':>34} {best * 1e3:9.2f} "
               f"{n_cam / best:9.0f}")
-        synth.render_changed(base, 0, "l_arm", hyp)          # warm: base cached
-        best, _ = _best(lambda s=synth: s.render_changed(base, 0, "l_arm", hyp), args.repeat)
-        what = f"render_changed ({args.batch} arm)"
-        print(f"{size[0]}x{size[1]:<4} {what:>26} {best * 1e3:9.2f} "
-              f"{n_cam * args.batch / best:9.0f}")
-        frame = best / args.batch * 1100
-        print(f"{'':>10} {'-> 1,100-hypothesis frame':>26} {frame * 1e3:9.1f} ms "
-              f"(target 250 ms)")
+        for name, b, h in (("", base, hyp), (", hanging", hanging, hyp_hanging)):
+            synth.render_changed(b, 0, "l_arm", h)            # warm: base cached
+            best, _ = _best(lambda s=synth, b=b, h=h: s.render_changed(b, 0, "l_arm", h),
+                            args.repeat)
+            what = f"render_changed ({args.batch} arm{name})"
+            print(f"{size[0]}x{size[1]:<4} {what:>34} {best * 1e3:9.2f} "
+                  f"{n_cam * args.batch / best:9.0f}")
+            if not name:
+                frame = best / args.batch * 1100
+                print(f"{'':>10} {'-> 1,100-hypothesis frame':>34} {frame * 1e3:9.1f} ms "
+                      f"(target 250 ms)")
     return 0
 
 

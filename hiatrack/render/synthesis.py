@@ -24,35 +24,51 @@ Design (see ``docs/synthesis.md``):
     Chebyshev positions of a fine ring table (dense where the outline turns:
     at the part's ends, and over the full circle when the part points at
     the camera), giving ``2 n`` ordered outline points without any hull.
-  - *Other parts* (torso, head): the convex hull (``cv2.convexHull``) of the
-    projected surface grid.
+  - *Other parts* (torso, head): the convex hull (``cv2.convexHull``) of
+    points of the contour generator, found where ``n · (p - C)`` changes
+    sign along the rings and meridians of a surface grid (interpolated and
+    put back on the surface).
 
   Points are projected with the lens model of :class:`~hiatrack.camera.Camera`
-  (same formula, vectorized over hypotheses).
+  (same formula, vectorized over hypotheses and cameras).
 * **Rasterization** is exact for the polygon with the pixel-centre rule (a
   pixel belongs to a part when its centre is inside), computed as integer
   row spans from the polygon's edges, vectorized over all polygons.
   (``cv2.fillConvexPoly`` draws the outline too and rounds vertex rows,
   covering about half a pixel more.)
-* **Occlusion** by the painter's algorithm: parts are ordered by the camera
-  depth of their centres (ties: lower global part index farther); a pixel
-  shows the nearest part covering it.
+* **Occlusion by per-pixel depth where it matters.** A pixel covered by one
+  part shows it. Where parts overlap, each covering part's front surface is
+  intersected with the pixel's ray (the ray through the pixel centre, lens
+  distortion undone: a per-camera table of undistorted normalized
+  coordinates, so that the ray parameter is the camera depth): Newton's
+  method on ``F^(1/m) - 1`` from the part's bounding-box entry
+  (:class:`_Surface`; ``F`` the inside-outside function of eq. 3.5–3.6),
+  and the nearest wins. This is right where parts interpenetrate (limb
+  ends inside the torso at shoulders and hips, the thighs at the crotch,
+  the neck inside head and torso: the crease is where the front surfaces
+  cross) and where parts of different units overlap in any order.
 * **Contours.** A pixel ``p`` showing unit ``U`` is an occluding-contour
   pixel of ``U`` when one of its 4 neighbours ``q`` shows another unit (or
-  another person) that is *farther* than ``p``'s part, or the background.
-  Neighbours outside the image never make contours. Boundaries between two
-  parts of the same unit, and the outline of ``U`` where a nearer part of
-  another unit covers it, are not contours of ``U``.
+  another person) whose surface at ``q`` is *farther* than ``U``'s at
+  ``p``, or the background. Neighbours outside the image never make
+  contours. Boundaries between two parts of the same unit, and the outline
+  of ``U`` where a nearer part of another unit covers it, are not contours
+  of ``U``. Only pixels where ``U`` and something else meet need depths:
+  is ``U`` visible where both cover a pixel, and which side of a border
+  between them is nearer. Those questions are answered by
+  :meth:`_Surface.before` ("does the ray meet ``U``'s part before depth
+  ``D``?", exact from ``F`` and its derivative at the ray's point at depth
+  ``D``) against the depth ``D`` of the other surface, so that ``U``'s own
+  depth is never solved for.
 
-Depth order is approximate where parts interpenetrate (at the shoulders and
-hips the limb's end lies inside the torso, the neck between head and torso)
-and where parts of different units overlap with their centres in the other
-order: the whole limb is drawn in front of or behind the whole torso. Within
-a unit the order does not matter for that unit's contour. ``render_changed``
-paints the unchanged parts once per base as painter's values (uint8) and
-slots the moved parts between them per hypothesis; its contours equal
-``render``'s pixel for pixel. Frames: world (mm) → camera (``x_cam = R X + t``) →
-pixels (origin at the centre of the top-left pixel, x right, y down).
+``render_changed`` keeps, per base, the coverage of the parts that do not
+move and computes their per-pixel depth on demand (each pixel once); per
+hypothesis only the moved parts are outlined and rasterized, and their
+order against the base is decided by :meth:`_Surface.before` at the pixels
+where they meet it. Its contours equal ``render``'s pixel for pixel (the
+same depth for a part and a pixel in both, the same decisions). Frames:
+world (mm) → camera (``x_cam = R X + t``) → pixels (origin at the centre of
+the top-left pixel, x right, y down).
 """
 
 from __future__ import annotations
@@ -171,6 +187,12 @@ class _Cam:
                    (camera.K[0, 0], camera.K[1, 1], camera.K[0, 2], camera.K[1, 2]),
                    tuple(float(v) for v in d), tuple(camera.size))
 
+    def take(self, b) -> _Cam:
+        return self
+
+    def row(self, i) -> _Cam:
+        return self
+
     def project(self, X, Y, Z):
         """Camera-frame coordinates (any equal shapes, mm) -> pixels (u, v),
         the formula of :meth:`Camera.camera_to_pixels`."""
@@ -189,6 +211,56 @@ class _Cam:
         xd = x * radial + p1 * a1 + p2 * (r2 + 2 * x * x) + s1 * r2 + s2 * r4
         yd = y * radial + p1 * (r2 + 2 * y * y) + p2 * a1 + s3 * r2 + s4 * r4
         return fx * xd + cx, fy * yd + cy
+
+
+class _CamStack:
+    """Several cameras' projections, one camera per row of (B, ...)
+    coordinates: the formula of :meth:`_Cam.project` with per-row
+    parameters (the same operations, so each row equals its camera's)."""
+
+    def __init__(self, cams):
+        self.cams = list(cams)
+        self.Kp = np.array([c.K for c in cams], dtype=np.float64)            # (B, 4)
+        self.Dp = np.array([c.dist for c in cams], dtype=np.float64)         # (B, 12)
+        self.distorted = bool(np.any(self.Dp))
+
+    def take(self, b) -> _CamStack:
+        """The cameras of rows ``b`` (one per point of a flat array)."""
+        out = object.__new__(_CamStack)
+        out.cams, out.Kp, out.Dp, out.distorted = None, self.Kp[b], self.Dp[b], self.distorted
+        return out
+
+    def row(self, i) -> _Cam:
+        return self.cams[i]
+
+    def project(self, X, Y, Z):
+        shape = (len(self.Kp),) + (1,) * (np.ndim(X) - 1)
+        fx, fy, cx, cy = (self.Kp[:, i].reshape(shape) for i in range(4))
+        inv_z = 1.0 / Z
+        x = X * inv_z
+        y = Y * inv_z
+        if not self.distorted:
+            return fx * x + cx, fy * y + cy
+        k1, k2, p1, p2, k3, k4, k5, k6, s1, s2, s3, s4 = (self.Dp[:, i].reshape(shape)
+                                                          for i in range(12))
+        r2 = x * x + y * y
+        r4 = r2 * r2
+        r6 = r4 * r2
+        radial = (1 + k1 * r2 + k2 * r4 + k3 * r6) / (1 + k4 * r2 + k5 * r4 + k6 * r6)
+        a1 = 2 * x * y
+        xd = x * radial + p1 * a1 + p2 * (r2 + 2 * x * x) + s1 * r2 + s2 * r4
+        yd = y * radial + p1 * (r2 + 2 * y * y) + p2 * a1 + s3 * r2 + s4 * r4
+        return fx * xd + cx, fy * yd + cy
+
+
+def _compose_rows(R_cam, t_cam, R, c):
+    """:func:`_compose` with one camera per row, R_cam (B, 3, 3), t_cam (B, 3):
+    the same operations, so each row equals :func:`_compose` of its camera."""
+    Rc = (R_cam[:, :, 0, None] * R[:, None, 0, :] + R_cam[:, :, 1, None] * R[:, None, 1, :]
+          + R_cam[:, :, 2, None] * R[:, None, 2, :])
+    tc = (R_cam[:, :, 0] * c[:, None, 0] + R_cam[:, :, 1] * c[:, None, 1]
+          + R_cam[:, :, 2] * c[:, None, 2]) + t_cam
+    return Rc, tc
 
 
 def _compose(R_cam, t_cam, R, c):
@@ -296,28 +368,95 @@ class _RevolutionOutline:
 
 
 class _HullOutline:
-    """Convex hull of the projected surface grid of any convex part."""
+    """Outline of any convex part: the convex hull of points of its contour
+    generator.
+
+    On a ``(u, v)`` grid of the surface (eq. 3.5, the poles included), the
+    function ``g = n · (p - C)`` (outward normal ``n``, camera centre ``C``,
+    part frame) is negative on the side facing the camera and positive on
+    the other; the contour generator is where it changes sign. Each sign
+    change along a ring or a meridian is located by linear interpolation in
+    ``(u, v)`` and put back on the surface, so its projection lies on the
+    outline (to second order in the grid step). The hull of those points is
+    the silhouette polygon, inscribed only by the chords between neighbouring
+    outline points. (The hull of the projected grid itself, the fallback when
+    fewer than 3 sign changes are found, is inscribed by up to ~0.1 px more:
+    grid points near the outline are not on it.)
+    """
 
     def __init__(self, shape, n_u: int, n_v: int):
+        self.shape = shape
         g = shape.grid(n_u, n_v)
         self.gx, self.gy, self.gz = g[:, 0].copy(), g[:, 1].copy(), g[:, 2].copy()
+        u = np.linspace(-np.pi / 2, np.pi / 2, n_u)
+        v = -np.pi + 2 * np.pi * np.arange(n_v) / n_v
+        P = shape.surface(u[:, None], v[None, :])
+        L = shape.a * shape.a3
+        P[0], P[-1] = (0.0, 0.0, -L), (0.0, 0.0, L)       # exact poles
+        N = shape.normals(P)
+        N[0], N[-1] = (0.0, 0.0, -1.0), (0.0, 0.0, 1.0)
+        self.u, self.v = u, v
+        self.du, self.dv = u[1] - u[0], 2 * np.pi / n_v
+        self.N = N
+        self.s = np.sum(N * P, axis=-1)
+
+    def _generator(self, C):
+        """Contour-generator points (M, 3), part frame, and the instance of
+        each (M,) int64, ascending, for camera centres C (B, 3)."""
+        g = self.s - (self.N[..., 0] * C[:, 0, None, None] + self.N[..., 1] * C[:, 1, None, None]
+                      + self.N[..., 2] * C[:, 2, None, None])               # (B, n_u, n_v)
+        pos = g > 0
+        b1, i1, j1 = np.nonzero(pos != np.roll(pos, -1, axis=2))         # along the rings
+        j1n = (j1 + 1) % self.v.size
+        g0, g1 = g[b1, i1, j1], g[b1, i1, j1n]
+        u1 = self.u[i1]
+        v1 = self.v[j1] + g0 / (g0 - g1) * self.dv
+        b2, i2, j2 = np.nonzero(pos[:, :-1] != pos[:, 1:])              # along the meridians
+        g0, g1 = g[b2, i2, j2], g[b2, i2 + 1, j2]
+        u2 = self.u[i2] + g0 / (g0 - g1) * self.du
+        v2 = self.v[j2]
+        b = np.concatenate([b1, b2])
+        order = np.argsort(b, kind="stable")
+        P = self.shape.surface(np.concatenate([u1, u2])[order], np.concatenate([v1, v2])[order])
+        return P, b[order]
 
     def polygons(self, Rc, tc, cam: _Cam):
         """List of B (V_b, 2) float64 hull polygons (NaN (1, 2) when the part
         reaches behind the camera)."""
         import cv2
 
-        X, Y, Z = _apply(Rc, tc, self.gx, self.gy, self.gz)
-        u, v = cam.project(X, Y, np.where(Z < NEAR_MM, NEAR_MM, Z))
+        B = len(Rc)
+        Zg = (Rc[:, 2, 0, None] * self.gx + Rc[:, 2, 1, None] * self.gy
+              + Rc[:, 2, 2, None] * self.gz + tc[:, 2, None])
+        behind = np.any(Zg < NEAR_MM, axis=1)
+        C = _camera_in_part(Rc, tc)
+        P, b = self._generator(C)
+        Rb, tb = Rc[b], tc[b]
+        X = Rb[:, 0, 0] * P[:, 0] + Rb[:, 0, 1] * P[:, 1] + Rb[:, 0, 2] * P[:, 2] + tb[:, 0]
+        Y = Rb[:, 1, 0] * P[:, 0] + Rb[:, 1, 1] * P[:, 1] + Rb[:, 1, 2] * P[:, 2] + tb[:, 1]
+        Z = Rb[:, 2, 0] * P[:, 0] + Rb[:, 2, 1] * P[:, 1] + Rb[:, 2, 2] * P[:, 2] + tb[:, 2]
+        u, v = cam.take(b).project(X, Y, np.where(Z < NEAR_MM, NEAR_MM, Z))
         pts = np.stack([u, v], axis=-1)
+        bounds = np.searchsorted(b, np.arange(B + 1))
         out = []
-        for b in range(len(pts)):
-            if np.any(Z[b] < NEAR_MM):
+        for i in range(B):
+            if behind[i]:
                 out.append(np.full((1, 2), np.nan))
                 continue
-            idx = cv2.convexHull(pts[b].astype(np.float32), returnPoints=False)[:, 0]
-            out.append(pts[b, idx])
+            q = pts[bounds[i]:bounds[i + 1]]
+            if len(q) < 3:                                  # no outline found: grid hull
+                Xg, Yg, Zg_ = _apply(Rc[i:i + 1], tc[i:i + 1], self.gx, self.gy, self.gz)
+                q = np.stack(cam.row(i).project(Xg[0], Yg[0], Zg_[0]), axis=-1)
+            idx = cv2.convexHull(q.astype(np.float32), returnPoints=False)[:, 0]
+            out.append(q[idx])
         return out
+
+
+def _camera_in_part(Rc, tc):
+    """(B, 3) camera centres ``-R_cᵀ t_c`` in the part frames of part -> camera
+    transforms (B, 3, 3), (B, 3), written elementwise."""
+    return -np.stack([Rc[:, 0, i] * tc[:, 0] + Rc[:, 1, i] * tc[:, 1] + Rc[:, 2, i] * tc[:, 2]
+                      for i in range(3)], axis=1)
 
 
 def _pad_polygons(polys: list) -> np.ndarray:
@@ -395,14 +534,451 @@ def _span_masks(cl, cr, c0, n_cols):
     return (ar >= lo) & (ar <= hi)
 
 
-def _max4(O):
-    """Maximum over the 4 neighbours, for the interior of (B, R, C) arrays:
-    (B, R - 2, C - 2)."""
-    return np.maximum(np.maximum(O[:, :-2, 1:-1], O[:, 2:, 1:-1]),
-                      np.maximum(O[:, 1:-1, :-2], O[:, 1:-1, 2:]))
+# --------------------------------------------------------------------------
+# Ray queries on a tapered super-quadric (per-pixel depth where parts overlap)
+#: Newton steps at most, and the step (mm) below which a ray counts as converged.
+_NEWTON_STEPS = 12
+_NEWTON_TOL_MM = 1e-3
+#: Elements (hypotheses x window pixels) of one chunk's window stacks in
+#: render_changed, and rays per chunk of the per-pixel depth tests: numpy
+#: temporaries that stay in cache run about twice as fast.
+_STACK_ELEMENTS = 1 << 20
+_RAY_CHUNK = 8192
+#: 4-neighbourhood structuring element (cv2 morphology).
+_CROSS = np.array([[0, 1, 0], [1, 1, 1], [0, 1, 0]], np.uint8)
+
+
+def _power(p: float):
+    """``x -> x ** p`` for arrays ``x >= 0``: products and square roots where
+    ``p`` is a multiple of 1/4 up to 8 (exact IEEE operations, cheap),
+    ``np.power`` otherwise."""
+    n4 = round(4 * p)
+    if abs(4 * p - n4) > 1e-12 or not 0 <= n4 <= 32:
+        return lambda x: np.power(x, p)
+    whole, rest = divmod(n4, 4)
+
+    def f(x):
+        out = None
+        for _ in range(whole):
+            out = x if out is None else out * x
+        if rest & 2:
+            s = np.sqrt(x)
+            out = s if out is None else out * s
+        if rest & 1:
+            q = np.sqrt(np.sqrt(x))
+            out = q if out is None else out * q
+        return np.ones_like(x) if out is None else out
+    return f
+
+
+class _Surface:
+    """Ray queries on one tapered super-quadric, in its own frame.
+
+    A ray is ``p(z) = o + z d`` with ``o`` the camera centre in the part frame
+    and ``d = R_cᵀ (x_n, y_n, 1)`` for the undistorted normalized coordinates
+    ``(x_n, y_n)`` of the pixel (``R_c`` part -> camera), so that the ray
+    parameter ``z`` *is* the camera-frame depth (mm).
+
+    ``F`` is the inside-outside function of eq. 3.5–3.6
+    (:meth:`SuperQuadric.inside_outside`); ``F^(ε1/2)`` is homogeneous of
+    degree 1 without taper (a gauge of the convex part), hence convex along
+    any ray. :meth:`front` runs Newton's method on ``F^(1/m) - 1`` with ``m``
+    the largest of 1, 2, 4, 8 not above ``2/ε1`` (square roots only; still a
+    convex power of the gauge, so Newton from the box entry approaches the
+    front root from outside without overshooting; the taper bends this
+    slightly, so overshoots are caught by a bisection bracket). Measured
+    against dense sampling of ``F`` along the ray: within 1e-7 mm
+    (tests/render/test_synthesis.py), 4–6 steps for most rays.
+    """
+
+    def __init__(self, shape):
+        self.L = shape.a * shape.a3
+        self.rx = shape.a * shape.a1
+        self.ry = shape.a * shape.a2
+        self.t1, self.t2 = shape.t1, shape.t2
+        self.half = shape.bounding_half_extent * (1.0 + 1e-9) + 1e-6
+        self.a, self.b, self.c = 2.0 / shape.e2, shape.e2 / shape.e1, 2.0 / shape.e1
+        self.pa, self.pa1 = _power(self.a), _power(self.a - 1.0)
+        self.pb, self.pb1 = _power(self.b), _power(self.b - 1.0)
+        self.pc, self.pc1 = _power(self.c), _power(self.c - 1.0)
+        self.revolution = is_revolution(shape)
+        self.rx2 = self.rx * self.rx
+        self.rmax = self.half[0]
+        self.rmax2 = self.rmax * self.rmax
+        m = 1
+        while 2 * m <= self.c + 1e-12 and m < 8:
+            m *= 2
+        self.m = m
+
+    def _root(self, F):
+        r = F
+        for _ in range({1: 0, 2: 1, 4: 2, 8: 3}[self.m]):
+            r = np.sqrt(r)
+        return r
+
+    def eval(self, px, py, pz, dx, dy, dz):
+        """``F`` at points ``p`` and its derivative ``dF/dz`` along ``d``
+        (arrays of equal shape; inside the bounding box, where the taper
+        factors are positive)."""
+        Z = pz / self.L
+        dZ = dz / self.L
+        if self.t1:
+            fx = 1.0 + self.t1 * Z
+            X = px / (self.rx * fx)
+            dX = (dx / self.rx - X * self.t1 * dZ) / fx
+        else:
+            X, dX = px / self.rx, dx / self.rx
+        if self.t2:
+            fy = 1.0 + self.t2 * Z
+            Y = py / (self.ry * fy)
+            dY = (dy / self.ry - Y * self.t2 * dZ) / fy
+        else:
+            Y, dY = py / self.ry, dy / self.ry
+        if self.a == 2.0:
+            G = X * X + Y * Y
+            dG = 2.0 * (X * dX + Y * dY)
+        else:
+            ax, ay = np.abs(X), np.abs(Y)
+            G = self.pa(ax) + self.pa(ay)
+            dG = self.a * (self.pa1(ax) * np.sign(X) * dX + self.pa1(ay) * np.sign(Y) * dY)
+        if self.b == 1.0:
+            F, dF = G, dG
+        elif self.b == 2.0:
+            F, dF = G * G, 2.0 * G * dG
+        else:
+            G = np.maximum(G, 1e-300)
+            F, dF = self.pb(G), self.b * self.pb1(G) * dG
+        aZ = np.abs(Z)
+        return F + self.pc(aZ), dF + self.c * self.pc1(aZ) * np.sign(Z) * dZ
+
+    def slab(self, ox, oy, oz, dx, dy, dz):
+        """Ray parameters ``(z0, z1)`` where the rays enter and leave the
+        part's bounding box (``z0 >= z1``: the box is missed)."""
+        z0 = z1 = None
+        for o, d, h in ((ox, dx, self.half[0]), (oy, dy, self.half[1]), (oz, dz, self.half[2])):
+            d = np.where(np.abs(d) < 1e-300, 1e-300, d)
+            a, b = (-h - o) / d, (h - o) / d
+            lo, hi = np.minimum(a, b), np.maximum(a, b)
+            z0 = lo if z0 is None else np.maximum(z0, lo)
+            z1 = hi if z1 is None else np.minimum(z1, hi)
+        return z0, z1
+
+    def front(self, pl, h, xn, yn):
+        """Depth (ray parameter, mm) of the first surface point of each ray.
+
+        Newton's method from the box entry, safeguarded by bisection once an
+        inside point brackets the root; each ray is frozen once its step is
+        below ``_NEWTON_TOL_MM`` (so a ray's result does not depend on the
+        others in the batch). A ray that misses the surface (inside the
+        polygon, outside the part, by a few hundredths of a pixel) stops
+        near its closest approach (``dF/dz >= 0`` outside).
+
+        Parameters
+        ----------
+        pl : _Placed
+            The part instances.
+        h : (M,) int64 or None
+            Instance of each ray (None: instance 0 for all).
+        xn, yn : (M,) float64
+            Undistorted normalized pixel coordinates.
+
+        Returns
+        -------
+        z : (M,) float64, mm
+        """
+        if xn.size > _RAY_CHUNK:
+            return np.concatenate([
+                self.front(pl, None if h is None else h[a:a + _RAY_CHUNK], xn[a:a + _RAY_CHUNK],
+                           yn[a:a + _RAY_CHUNK]) for a in range(0, xn.size, _RAY_CHUNK)])
+        ox, oy, oz, dx, dy, dz = np.broadcast_arrays(*pl.rays(h, xn, yn))
+        with np.errstate(all="ignore"):
+            z0, z1 = self.slab(ox, oy, oz, dx, dy, dz)
+            z = z0.copy()
+            act = np.flatnonzero(z1 > z0)
+            # Per active ray: the ray, the box exit, and the bracket of the
+            # front root: lo outside on the way in, hi inside (inf: none yet).
+            o = [ox[act], oy[act], oz[act], dx[act], dy[act], dz[act], z1[act], z0[act],
+                 np.full(act.size, np.inf)]
+            for _ in range(_NEWTON_STEPS):
+                if act.size == 0:
+                    break
+                ax, ay, az, bx, by, bz, top, lo, hi = o
+                za = z[act]
+                F, dF = self.eval(ax + za * bx, ay + za * by, az + za * bz, bx, by, bz)
+                inside = F < 1.0
+                hi = np.where(inside, za, hi)
+                lo = np.where(~inside & (dF < 0.0), za, lo)
+                r = self._root(F)
+                zn = np.minimum(za + (1.0 - r) * self.m * F / (r * dF), top)
+                # Newton leaving the bracket, or heading for the exit from
+                # inside: bisect (taper makes F slightly non-convex).
+                bad = ~(zn > lo) | ~(zn < hi) | (inside & (dF >= 0.0))
+                bracketed = np.isfinite(hi)
+                zn = np.where(bad & bracketed, 0.5 * (lo + hi), zn)
+                # Outside, no longer approaching, nothing inside seen: a miss
+                # (closest approach); stop there.
+                stop = bad & ~bracketed
+                zn = np.where(stop, za, zn)
+                z[act] = zn
+                keep = ~(stop | (np.abs(zn - za) <= _NEWTON_TOL_MM))
+                act = act[keep]
+                o = [w[keep] for w in (ax, ay, az, bx, by, bz, top, lo, hi)]
+        return z
+
+    def before(self, pl, h, D, flat, table):
+        """Whether the rays of pixels ``flat`` meet the part before depth
+        ``D`` (mm): its front surface is nearer than the ray's point ``q`` at
+        depth ``D``.
+
+        Exact without solving for the front depth, for rays that meet the
+        part (the pixel is inside its silhouette polygon): ``D`` beyond the
+        part's depth range decides at once; ``q`` inside (``F < 1``) means
+        the ray entered earlier; outside the part but inside its bounding
+        box (cylinder for parts of revolution), the part lies behind ``q``
+        when ``F`` still decreases along the ray (``F`` is unimodal along a
+        ray through the convex part) and in front of it when ``F`` increases;
+        outside the bounding volume, on the side where the ray re-enters it.
+
+        Parameters
+        ----------
+        pl : _Placed
+            The part instances.
+        h : (M,) int64 or None
+            Instance of each ray (None: instance 0 for all).
+        D : (M,) float64, mm
+        flat : (M,) int64
+            Pixel of each ray, ``y W + x``.
+        table : ((H W,) float64, (H W,) float64)
+            Undistorted normalized coordinates ``(x_n, y_n)`` of the camera's
+            pixels (gathered only for rays the depth range leaves open).
+
+        Returns
+        -------
+        (M,) bool
+        """
+        res = D > pl.take(pl.zhi, h)
+        sel = np.flatnonzero(~res & (D >= pl.take(pl.zlo, h)))
+        if not sel.size:
+            return res
+        test = self._before_revolution if self.revolution else self._before_frame
+        with np.errstate(all="ignore"):
+            for a in range(0, sel.size, _RAY_CHUNK):
+                s = sel[a:a + _RAY_CHUNK]
+                f = flat[s]
+                res[s] = test(pl, None if h is None else h[s], table[0][f], table[1][f], D[s])
+        return res
+
+    def _before_frame(self, pl, h, xn, yn, D):
+        ox, oy, oz, dx, dy, dz = pl.rays(h, xn, yn)
+        px, py, pz = ox + D * dx, oy + D * dy, oz + D * dz
+        F, dF = self.eval(px, py, pz, dx, dy, dz)
+        res = (F < 1.0) | (dF > 0.0)
+        hx, hy, hz = self.half
+        res = np.where(np.abs(py) > hy, py * dy > 0.0, res)
+        res = np.where(np.abs(px) > hx, px * dx > 0.0, res)
+        return np.where(np.abs(pz) > hz, pz * dz > 0.0, res)
+
+    def _before_revolution(self, pl, h, xn, yn, D):
+        """:meth:`before` for parts of revolution, in the camera frame: the
+        ray's point ``w = D (xn, yn, 1) - c`` from the part centre has axial
+        coordinate ``ζ = a·w`` and squared radius ``|w|² - ζ²``."""
+        ax, ay, az = pl.take(pl.axis, h)
+        cx, cy, cz = pl.take(pl.tc, h)
+        wx, wy, wz = D * xn - cx, D * yn - cy, D - cz
+        zeta = ax * wx + ay * wy + az * wz
+        dzeta = ax * xn + ay * yn + az
+        rho2 = wx * wx + wy * wy + wz * wz - zeta * zeta
+        drho2 = 2.0 * (wx * xn + wy * yn + wz - zeta * dzeta)
+        Z = zeta / self.L
+        dZ = dzeta / self.L
+        if self.t1:
+            f = 1.0 + self.t1 * Z
+            G = rho2 / (self.rx2 * f * f)
+            dG = drho2 / (self.rx2 * f * f) - 2.0 * G * self.t1 * dZ / f
+        else:
+            G, dG = rho2 / self.rx2, drho2 / self.rx2
+        if self.b == 2.0:
+            F, dF = G * G, 2.0 * G * dG
+        elif self.b == 1.0:
+            F, dF = G, dG
+        else:
+            G = np.maximum(G, 1e-300)
+            F, dF = self.pb(G), self.b * self.pb1(G) * dG
+        aZ = np.abs(Z)
+        F = F + self.pc(aZ)
+        dF = dF + self.c * self.pc1(aZ) * np.sign(Z) * dZ
+        res = (F < 1.0) | (dF > 0.0)
+        res = np.where(rho2 > self.rmax2, drho2 > 0.0, res)
+        return np.where(np.abs(zeta) > self.L, zeta * dzeta > 0.0, res)
+
+
+@dataclasses.dataclass(frozen=True)
+class _Placed:
+    """B placed instances of one part, seen from one camera: per-component
+    rows (3, B) or (9, B) so that per-ray gathers are contiguous.
+
+    Attributes
+    ----------
+    R9 : (9, B) float64
+        Part -> camera rotation ``R_c``, row-major entries.
+    origin : (3, B) float64, mm
+        Camera centre in the part frame, ``-R_cᵀ t_c``.
+    tc : (3, B) float64, mm
+        Part centre in the camera frame.
+    axis : (3, B) float64
+        The part's z axis in the camera frame.
+    zlo, zhi : (B,) float64, mm
+        Camera depth range of the part's bounding volume.
+    """
+
+    R9: np.ndarray
+    origin: np.ndarray
+    tc: np.ndarray
+    axis: np.ndarray
+    zlo: np.ndarray
+    zhi: np.ndarray
+
+    @classmethod
+    def of(cls, surface, Rc, tc) -> _Placed:
+        """Instances with part -> camera transforms Rc (B, 3, 3), tc (B, 3)."""
+        R9 = np.ascontiguousarray(Rc.reshape(-1, 9).T)
+        origin = np.ascontiguousarray(_camera_in_part(Rc, tc).T)
+        axis = np.ascontiguousarray(Rc[:, :, 2].T)
+        if surface.revolution:
+            az = np.abs(Rc[:, 2, 2])
+            extent = surface.L * az + surface.rmax * np.sqrt(np.maximum(1.0 - az * az, 0.0))
+        else:
+            extent = (np.abs(Rc[:, 2, 0]) * surface.half[0] + np.abs(Rc[:, 2, 1]) * surface.half[1]
+                      + np.abs(Rc[:, 2, 2]) * surface.half[2])
+        extent = extent * (1.0 + 1e-9) + 1e-6
+        return cls(R9, origin, np.ascontiguousarray(tc.T), axis, tc[:, 2] - extent,
+                   tc[:, 2] + extent)
+
+    @classmethod
+    def concat(cls, places) -> _Placed:
+        """The instances of several placements, back to back."""
+        return cls(*(np.concatenate([getattr(p, f.name) for p in places], axis=-1)
+                     for f in dataclasses.fields(cls)))
+
+    def subset(self, sl) -> _Placed:
+        """Instances ``sl`` (a slice)."""
+        return _Placed(*(getattr(self, f.name)[..., sl] for f in dataclasses.fields(self)))
+
+    @staticmethod
+    def take(v, h):
+        """Per-ray values of per-instance rows ``v`` ((B,) or (k, B))."""
+        return v[..., 0] if h is None else np.take(v, h, axis=-1)
+
+    def rays(self, h, xn, yn):
+        """Rays of pixels ``(xn, yn)`` (M,) in the frames of instances ``h``:
+        origin and direction components ``(ox, oy, oz, dx, dy, dz)``, the
+        direction ``R_cᵀ (xn, yn, 1)`` so that the ray parameter is depth."""
+        R = self.take(self.R9, h)
+        o = self.take(self.origin, h)
+        dx = R[0] * xn + R[3] * yn + R[6]
+        dy = R[1] * xn + R[4] * yn + R[7]
+        dz = R[2] * xn + R[5] * yn + R[8]
+        return o[0], o[1], o[2], dx, dy, dz
 
 
 # --------------------------------------------------------------------------
+# Per-unit occluding contours with per-pixel depth where it matters
+def _flat_nonzero(mask):
+    """Flat indices (int64, ascending) of the True entries of a contiguous
+    bool array whose last axis has the window width (``cv2.findNonZero`` on
+    the rows: several times faster than ``np.flatnonzero`` here)."""
+    import cv2
+
+    C = mask.shape[-1]
+    pts = cv2.findNonZero(mask.view(np.uint8).reshape(-1, C))
+    if pts is None:
+        return np.zeros(0, np.int64)
+    pts = pts.reshape(-1, 2).astype(np.int64)
+    return pts[:, 1] * C + pts[:, 0]
+
+
+def _unit_contours(own, code, d_oth, before):
+    """Occluding-contour pixels of one unit in a stack of windows.
+
+    Parameters
+    ----------
+    own : (B, R, C) bool, contiguous
+        Covered by a part of the unit (never on the 1-pixel border).
+    code : (B, R, C) uint8, contiguous
+        Bit 0: ``own``; bit 1: covered by any other part (other units, other
+        people); bit 2: outside the image.
+    d_oth : callable
+        ``d_oth(idx) -> (M,) float64``: depth (mm) of the nearest other
+        surface at flat indices ``idx`` into the stack (pixels with bit 1).
+    before : callable
+        ``before(idx, D) -> (M,) bool``: the unit's nearest surface at
+        ``idx`` (ascending flat indices) is nearer than ``D``.
+
+    Returns
+    -------
+    edge : (E,) int64
+        Ascending flat indices of the contour pixels: ``p`` shows the unit
+        (``own``, and nearer than the others where they cover it too) and a
+        4-neighbour ``q`` inside the image does not, showing the background
+        or a surface farther than the unit at ``p``.
+
+    Only pixels where the unit and something else meet need depths: where
+    both cover the pixel (is the unit visible?) and pairs ``(p, q)`` across
+    the border between the unit and the others (which one is in front?).
+    Everything after the two dense passes works on sparse pixel lists.
+    """
+    import cv2
+
+    C = own.shape[2]
+    offsets = (-C, C, -1, 1)
+    f_code = code.reshape(-1)
+    both = _flat_nonzero(code == 3)
+    if both.size:
+        hidden = both[~before(both, d_oth(both))]
+        f_code[hidden] |= 8                         # bit 3: the unit is hidden here
+    else:
+        hidden = both
+    # Candidates: the unit's pixels with a 4-neighbour outside it (own minus
+    # its erosion), and the neighbours of its hidden pixels.
+    own8 = own.view(np.uint8).reshape(-1, C)
+    border = cv2.subtract(own8, cv2.erode(own8, _CROSS))
+    f_border = border.reshape(-1)
+    for o in offsets:
+        f_border[hidden + o] = 1
+    cand = _flat_nonzero(border.view(bool).reshape(own.shape))
+    cand = cand[(f_code[cand] & 9) == 1]           # showing the unit
+    is_edge = np.zeros(cand.size, bool)
+    ps, qs = [], []
+    for o in offsets:
+        q = cand + o
+        cq = f_code[q]
+        is_edge |= cq == 0                          # background neighbour
+        pair = np.flatnonzero(((cq & 2) != 0) & ((cq & 9) != 1))  # another surface at q
+        ps.append(pair)
+        qs.append(q[pair])
+    ps, qs = np.concatenate(ps), np.concatenate(qs)
+    keep = np.flatnonzero(~is_edge[ps])
+    keep = keep[np.argsort(ps[keep], kind="stable")]    # ascending
+    ps, qs = ps[keep], qs[keep]
+    if ps.size:
+        is_edge[ps[before(cand[ps], d_oth(qs))]] = True
+    return cand[is_edge]
+
+
+# --------------------------------------------------------------------------
+@dataclasses.dataclass(frozen=True)
+class _Raster:
+    """One rasterized part instance: row spans, inclusive box, box-sized
+    mask and its placement in the camera."""
+
+    row0: int
+    cl: np.ndarray
+    cr: np.ndarray
+    box: tuple
+    mask: np.ndarray
+    place: _Placed
+
+
 class Synthesizer:
     """Synthesizes label images and per-unit occluding contours of people in
     a set of cameras (dissertation §3.5, the synthesis component).
@@ -413,8 +989,8 @@ class Synthesizer:
         The body (all people), or one per person.
     cameras : sequence of Camera or CameraRig
     n_u, n_v : int, keyword-only
-        Surface grid of the parts that are not of revolution (torso, head),
-        whose silhouettes are convex hulls of the projected grid.
+        Surface grid of the parts that are not of revolution (torso, head)
+        on which their contour generator is located (rings and meridians).
     n_table : int, keyword-only
         Latitudes in the ring table of parts of revolution.
     n_samples : int, keyword-only
@@ -422,22 +998,36 @@ class Synthesizer:
         polygon vertices).
     """
 
-    def __init__(self, model, cameras, *, n_u: int = 25, n_v: int = 48, n_table: int = 96,
-                 n_samples: int = 16):
+    def __init__(self, model, cameras, *, n_u: int = 33, n_v: int = 64, n_table: int = 96,
+                 n_samples: int = 32):
         self.models = tuple(model) if isinstance(model, (list, tuple)) else (model,)
         self.cameras = tuple(cameras)
         if not self.cameras:
             raise HiatrackError("synthesis needs at least one camera")
         self._cams = tuple(_Cam.of(c) for c in self.cameras)
         self._outlines = []
+        self._surfaces = []
+        # One outline and one surface per distinct shape (left and right limbs
+        # share theirs): outlines and depth queries are batched over them.
+        outlines, surfaces = {}, {}
         for m in self.models:
             outs = []
             for shape in m.part_shapes:
-                if is_revolution(shape):
-                    outs.append(_RevolutionOutline(shape, n_table, n_samples))
-                else:
-                    outs.append(_HullOutline(shape, n_u, n_v))
+                if shape not in outlines:
+                    outlines[shape] = (_RevolutionOutline(shape, n_table, n_samples)
+                                       if is_revolution(shape) else _HullOutline(shape, n_u, n_v))
+                outs.append(outlines[shape])
             self._outlines.append(tuple(outs))
+            self._surfaces.append(tuple(surfaces.setdefault(s, _Surface(s))
+                                        for s in m.part_shapes))
+        # Undistorted normalized coordinates of every pixel centre, per camera:
+        # the rays along which overlapping parts are depth-tested.
+        self._rays = []
+        for camera in self.cameras:
+            w, h = camera.size
+            ys, xs = np.divmod(np.arange(w * h), w)
+            xy = camera.pixels_to_normalized(np.stack([xs, ys], axis=1).astype(np.float64))
+            self._rays.append((np.ascontiguousarray(xy[:, 0]), np.ascontiguousarray(xy[:, 1])))
         self._base_cache: dict = {}
 
     # -- helpers ---------------------------------------------------------
@@ -446,6 +1036,9 @@ class Synthesizer:
 
     def _outline(self, person: int, part: int):
         return self._outlines[person if len(self._outlines) > 1 else 0][part]
+
+    def _surface(self, person: int, part: int) -> _Surface:
+        return self._surfaces[person if len(self._surfaces) > 1 else 0][part]
 
     def _check_poses(self, poses) -> np.ndarray:
         poses = np.asarray(poses, dtype=np.float64)
@@ -470,13 +1063,50 @@ class Synthesizer:
         return np.stack(Rs), np.stack(cs)
 
     def _part(self, person, part, R, c, cam):
-        """Polygons (B, V, 2) and painter's depths (B,) float32 (camera z of
-        the part centre, mm) of one part for part -> world transforms
-        R (B, 3, 3), c (B, 3)."""
+        """Polygons (B, V, 2) and placements of one part for part -> world
+        transforms R (B, 3, 3), c (B, 3)."""
         Rc, tc = _compose(cam.R, cam.t, R, c)
         out = self._outline(person, part).polygons(Rc, tc, cam)
         poly = out if isinstance(out, np.ndarray) else _pad_polygons(out)
-        return poly, tc[:, 2].astype(np.float32)
+        return poly, _Placed.of(self._surface(person, part), Rc, tc)
+
+    def _front(self, ci, person, part, place, flat, h=None):
+        """Depth (mm) of a part's front surface along the rays of pixels
+        ``flat`` (``y W + x``) of camera ``ci``, of instance ``h[i]`` of
+        ``place`` (instance 0 without ``h``)."""
+        xn, yn = self._rays[ci][0][flat], self._rays[ci][1][flat]
+        return self._surface(person, part).front(place, h, xn, yn)
+
+    def _batched(self, method, items, *extra):
+        """Run :class:`_Surface` ``method`` ('front' or 'before') on many
+        ``(person, part, place, h, *arrays)`` items, one call per distinct
+        surface (the result for a ray does not depend on its batch), with
+        ``extra`` arguments appended: the list of per-item results."""
+        by_surface = {}
+        for i, item in enumerate(items):
+            by_surface.setdefault(id(self._surface(*item[:2])), []).append(i)
+        out = [None] * len(items)
+        for members in by_surface.values():
+            places, hs, cols, base = [], [], [], 0
+            for i in members:
+                place, h, *arrays = items[i][2:]
+                places.append(place)
+                hs.append(np.full(arrays[0].size, base, np.int64) if h is None else h + base)
+                cols.append(arrays)
+                base += place.zlo.size
+            sizes = [a[0].size for a in cols]
+            arrays = [np.concatenate(col) for col in zip(*cols)]
+            surface = self._surface(*items[members[0]][:2])
+            res = getattr(surface, method)(_Placed.concat(places), np.concatenate(hs), *arrays,
+                                           *extra)
+            for i, piece in zip(members, np.split(res, np.cumsum(sizes)[:-1])):
+                out[i] = piece
+        return out
+
+    def _before(self, ci, person, part, place, flat, D, h=None):
+        """:meth:`_Surface.before` for the rays of pixels ``flat`` (see
+        :meth:`_front`)."""
+        return self._surface(person, part).before(place, h, D, flat, self._rays[ci])
 
     # -- full views ------------------------------------------------------
     def render(self, poses) -> list[SynthView]:
@@ -493,83 +1123,202 @@ class Synthesizer:
         """
         poses = self._check_poses(poses)
         R, c = self._kinematics(poses)
-        return [self._render_camera(cam, R, c) for cam in self._cams]
+        views = [self._render_prepare(ci, cam, len(R), parts) for ci, (cam, parts)
+                 in enumerate(zip(self._cams, self._rasterize_all(R, c)))]
+        # Front depths of every part at its pixels that need one, all cameras at once.
+        items, owners = [], []
+        for ci, v in enumerate(views):
+            xs, ys = self._rays[ci]
+            for j, (g, _, _, flat) in enumerate(v.get("todo", ())):
+                items.append((g // N_PARTS, g % N_PARTS, v["parts"][g].place, None, xs[flat],
+                              ys[flat]))
+                owners.append((ci, j))
+        depths = [[] for _ in views]
+        for (ci, _), z in zip(owners, self._batched("front", items)):
+            depths[ci].append(z)
+        return [self._render_finish(ci, cam, v, depths[ci])
+                for ci, (cam, v) in enumerate(zip(self._cams, views))]
 
-    def _rasterize_parts(self, cam, R, c, exclude=()):
-        """Spans and depths of every part instance not in ``exclude``.
-
-        Returns a list over global part indices ``person * 11 + part`` of
-        ``None`` (not drawn / off the image) or ``(row0, cl, cr, box, depth)``
-        with box ``(x0, y0, x1, y1)`` inclusive."""
+    def _rasterize_all(self, R, c, exclude=()):
+        """Spans of every part instance not in ``exclude`` in every camera,
+        the outlines of all instances of a shape computed together: per
+        camera, a list over global part indices ``person * 11 + part`` of
+        ``None`` (not drawn / off the image) or a :class:`_Raster` (box
+        ``(x0, y0, x1, y1)`` inclusive)."""
         K = len(R)
-        out = [None] * (K * N_PARTS)
-        for i in range(K):
-            for k in range(N_PARTS):
-                g = i * N_PARTS + k
-                if g in exclude:
+        jobs = {}
+        for ci in range(len(self._cams)):
+            for i in range(K):
+                for k in range(N_PARTS):
+                    if i * N_PARTS + k not in exclude:
+                        outline = self._outline(i, k)
+                        jobs.setdefault(id(outline), (outline, []))[1].append((ci, i, k))
+        out = [[None] * (K * N_PARTS) for _ in self._cams]
+        for outline, inst in jobs.values():
+            cams = [self._cams[ci] for ci, _, _ in inst]
+            Rc, tc = _compose_rows(np.stack([cm.R for cm in cams]),
+                                   np.stack([cm.t for cm in cams]),
+                                   np.stack([R[i, k] for _, i, k in inst]),
+                                   np.stack([c[i, k] for _, i, k in inst]))
+            polys = outline.polygons(Rc, tc, _CamStack(cams))
+            polys = polys if isinstance(polys, np.ndarray) else _pad_polygons(polys)
+            places = _Placed.of(self._surface(*inst[0][1:]), Rc, tc)
+            for b, (ci, i, k) in enumerate(inst):
+                span = _spans_box(polys[b], cams[b].size)
+                if span is None:
                     continue
-                poly, depth = self._part(i, k, R[i, k][None], c[i, k][None], cam)
-                span = _spans_box(poly[0], cam.size)
-                if span is not None:
-                    out[g] = span + (depth,)
+                row0, cl, cr, box = span
+                x0, y0, x1, y1 = box
+                rows = slice(y0 - row0, y1 - row0 + 1)
+                mask = _span_masks(cl[None, rows], cr[None, rows], np.array([x0]),
+                                   x1 - x0 + 1)[0]
+                out[ci][i * N_PARTS + k] = _Raster(row0, cl, cr, box, mask,
+                                                   places.subset(slice(b, b + 1)))
         return out
 
-    @staticmethod
-    def _draw(zbuf, labels, part, value):
-        """Z-buffer one rasterized part into ``zbuf`` (and ``labels``)."""
-        row0, cl, cr, (x0, y0, x1, y1), depth = part
-        sub = zbuf[y0:y1 + 1, x0:x1 + 1]
-        rows = slice(y0 - row0, y1 - row0 + 1)
-        m = _span_masks(cl[None, rows], cr[None, rows], np.array([x0]), x1 - x0 + 1)[0]
-        d = depth[0]
-        closer = m & (d < sub)
-        sub[closer] = d
-        if labels is not None:
-            labels[y0:y1 + 1, x0:x1 + 1][closer] = value
+    def _render_prepare(self, ci, cam, K, parts) -> dict:
+        """Rasterize one camera's parts; find the pixels that need depths.
 
-    def _render_camera(self, cam, R, c) -> SynthView:
+        Everything lives in one window over all parts + 1 px, in padded
+        image coordinates (pixel ``(x, y)`` at ``[y + 1 - Y0, x + 1 - X0]``;
+        the image border is marked ``outside``). Coverage is kept per
+        (person, unit) group: ``cov`` (G, Rw, Cw)."""
         W, H = cam.size
-        K = len(R)
-        parts = self._rasterize_parts(cam, R, c)
         boxes = np.full((K * N_PARTS, 4), -1, np.int32)
-        for g, p in enumerate(parts):
-            if p is not None:
-                boxes[g] = p[3]
-        zbuf = np.full((H, W), np.inf, np.float32)
+        drawn = [g for g, p in enumerate(parts) if p is not None]
+        for g in drawn:
+            boxes[g] = parts[g].box
+        v = dict(K=K, parts=parts, boxes=boxes, drawn=drawn)
+        if not drawn:
+            return v
+        b = boxes[drawn]
+        X0, Y0 = int(b[:, 0].min()), int(b[:, 1].min())
+        X1, Y1 = int(b[:, 2].max()) + 2, int(b[:, 3].max()) + 2
+        Rw, Cw = Y1 - Y0 + 1, X1 - X0 + 1
+        outside = np.zeros((Rw, Cw), bool)
+        ry, rx = np.arange(Y0, Y1 + 1), np.arange(X0, X1 + 1)
+        outside[(ry == 0) | (ry == H + 1)] = True
+        outside[:, (rx == 0) | (rx == W + 1)] = True
+        group_of = {g: (g // N_PARTS) * N_UNITS + int(UNIT_INDEX_OF_PART[g % N_PARTS])
+                    for g in drawn}
+        groups = sorted(set(group_of.values()))
+        gi_of = {grp: i for i, grp in enumerate(groups)}
+        cov = np.zeros((len(groups), Rw, Cw), bool)
+        cnt = np.zeros((Rw, Cw), np.uint8)
+        lab = np.zeros((Rw, Cw), np.uint8)
+        slices = {}
+        for g in drawn:
+            x0, y0, x1, y1 = parts[g].box
+            sl = (slice(y0 + 1 - Y0, y1 + 2 - Y0), slice(x0 + 1 - X0, x1 + 2 - X0))
+            slices[g] = sl
+            m = parts[g].mask
+            cov[gi_of[group_of[g]]][sl] |= m
+            cnt[sl] += m
+            lab[sl][m] = g + 1
+        # Depth is needed where two parts cover a pixel (which one shows?)
+        # and where a pixel borders another unit's coverage (which side of
+        # the border is nearer?); one part alone shows without a depth.
+        dil = cov.copy()
+        dil[:, 1:] |= cov[:, :-1]
+        dil[:, :-1] |= cov[:, 1:]
+        dil[:, :, 1:] |= cov[:, :, :-1]
+        dil[:, :, :-1] |= cov[:, :, 1:]
+        need = (cnt >= 2) | ((cnt == 1) & (dil.sum(axis=0) >= 2))
+        todo = []
+        for g in drawn:
+            sl = slices[g]
+            rr, cc = np.nonzero(parts[g].mask & need[sl])
+            if rr.size:
+                rr += sl[0].start
+                cc += sl[1].start
+                todo.append((g, rr, cc, (rr + Y0 - 1) * W + (cc + X0 - 1)))
+        v.update(X0=X0, Y0=Y0, X1=X1, Y1=Y1, outside=outside, group_of=group_of, groups=groups,
+                 gi_of=gi_of, cov=cov, lab=lab, slices=slices, todo=todo)
+        return v
+
+    def _render_finish(self, ci, cam, v, depths) -> SynthView:
+        """Labels and contours of one camera from :meth:`_render_prepare`
+        and the front depths of its ``todo`` pixels."""
+        W, H = cam.size
+        K, parts, boxes, drawn = v["K"], v["parts"], v["boxes"], v["drawn"]
         labels = np.zeros((H, W), np.uint8)
-        for g, p in enumerate(parts):
-            if p is not None:
-                self._draw(zbuf, labels, p, g + 1)
-        # Per-unit depth images: the nearest surface of each (person, unit).
-        n_groups = K * N_UNITS
-        unit_z = np.full((n_groups, H, W), np.inf, np.float32)
-        for g, p in enumerate(parts):
-            if p is not None:
-                self._draw(unit_z[(g // N_PARTS) * N_UNITS + UNIT_INDEX_OF_PART[g % N_PARTS]],
-                           None, p, 0)
+        if not drawn:
+            empty = tuple(np.zeros((0, 2), np.int32) for _ in range(N_UNITS))
+            labels.setflags(write=False)
+            return SynthView(cam.name, labels, (empty,) * K, boxes.reshape(K, N_PARTS, 4))
+        X0, Y0, X1, Y1 = v["X0"], v["Y0"], v["X1"], v["Y1"]
+        cov, lab, slices, gi_of, group_of = v["cov"], v["lab"], v["slices"], v["gi_of"], v[
+            "group_of"]
+        G, Rw, Cw = cov.shape
+        # The nearest part where several cover a pixel; per-group depths.
+        zbest = np.full((Rw, Cw), np.inf)
+        unit_z = np.full((G, Rw, Cw), np.inf)
+        for (g, rr, cc, _), z in zip(v["todo"], depths):
+            better = z < zbest[rr, cc]
+            zbest[rr[better], cc[better]] = z[better]
+            lab[rr[better], cc[better]] = g + 1
+            uz = unit_z[gi_of[group_of[g]]]
+            uz[rr, cc] = np.minimum(uz[rr, cc], z)
+        iy0, ix0 = max(Y0 - 1, 0), max(X0 - 1, 0)
+        iy1, ix1 = min(Y1 - 1, H - 1), min(X1 - 1, W - 1)
+        labels[iy0:iy1 + 1, ix0:ix1 + 1] = lab[iy0 + 1 - Y0:iy1 + 2 - Y0,
+                                               ix0 + 1 - X0:ix1 + 2 - X0]
+        # Contours of every group at once: a stack of G windows.
+        count = cov.sum(axis=0, dtype=np.uint8)
+        code = (cov.view(np.uint8) | ((count > cov).view(np.uint8) << 1)
+                | (v["outside"].view(np.uint8) << 2))
+        per = Rw * Cw
+        memo = [None, None]
+
+        def where(idx):
+            if memo[0] is idx:
+                return memo[1]
+            h = idx // per
+            rem = idx - h * per
+            r = rem // Cw
+            out = h, r, rem - r * Cw
+            memo[0], memo[1] = idx, out
+            return out
+
+        def d_oth(idx):
+            h, r, cc = where(idx)
+            z = unit_z[:, r, cc]
+            z[h, np.arange(idx.size)] = np.inf
+            return z.min(axis=0)
+
+        def before(idx, D):
+            h, r, cc = where(idx)
+            items, sels = [], []
+            for g in drawn:
+                sl = slices[g]
+                rr, cq = r - sl[0].start, cc - sl[1].start
+                mh, mw = parts[g].mask.shape
+                sel = np.flatnonzero((h == gi_of[group_of[g]]) & (rr >= 0) & (rr < mh)
+                                     & (cq >= 0) & (cq < mw))
+                sel = sel[parts[g].mask[rr[sel], cq[sel]]]
+                if sel.size:
+                    flat = (r[sel] + Y0 - 1) * W + (cc[sel] + X0 - 1)
+                    items.append((g // N_PARTS, g % N_PARTS, parts[g].place, None, D[sel],
+                                  flat))
+                    sels.append(sel)
+            res = np.zeros(idx.size, bool)
+            for sel, hit in zip(sels, self._batched("before", items, self._rays[ci])):
+                res[sel] |= hit
+            return res
+
+        edge = _unit_contours(cov, code, d_oth, before)
+        h, r, cc = where(edge)
+        pts = np.stack([cc + (X0 - 1), r + (Y0 - 1)], axis=1).astype(np.int32)
+        bounds = np.searchsorted(h, np.arange(G + 1))
+        by_group = {grp: pts[bounds[i]:bounds[i + 1]] for grp, i in gi_of.items()}
         contours = []
         for i in range(K):
-            b = boxes[i * N_PARTS:(i + 1) * N_PARTS]
-            b = b[b[:, 0] >= 0]
-            if len(b) == 0:
-                contours.append(tuple(np.zeros((0, 2), np.int32) for _ in range(N_UNITS)))
-                continue
-            x0, y0 = max(b[:, 0].min() - 1, 0), max(b[:, 1].min() - 1, 0)
-            x1, y1 = min(b[:, 2].max() + 1, W - 1), min(b[:, 3].max() + 1, H - 1)
-            win = (slice(None), slice(y0, y1 + 1), slice(x0, x1 + 1))
-            uz = np.pad(unit_z[win], ((0, 0), (1, 1), (1, 1)), constant_values=-np.inf)
             per_unit = []
             for u in range(N_UNITS):
-                gi = i * N_UNITS + u
-                others = np.min(np.delete(uz, gi, axis=0), axis=0) if n_groups > 1 else \
-                    np.full(uz.shape[1:], np.inf, np.float32)
-                own = uz[gi]
-                edge = _unit_edges(own[None], others[None])
-                per_unit.append(_nonzero_xy(edge[0], x0, y0))
-            contours.append(tuple(per_unit))
-        for a in contours:
-            for p in a:
+                p = by_group.get(i * N_UNITS + u, np.zeros((0, 2), np.int32))
                 p.setflags(write=False)
+                per_unit.append(p)
+            contours.append(tuple(per_unit))
         labels.setflags(write=False)
         return SynthView(cam.name, labels, tuple(contours), boxes.reshape(K, N_PARTS, 4))
 
@@ -578,9 +1327,10 @@ class Synthesizer:
         """Occluding contours of one unit for many hypotheses of its pose.
 
         Everything that does not move is drawn once per base (and cached):
-        the other people and the person's other parts, as one depth image
-        per camera. Per hypothesis and camera only the moved parts are
-        outlined, rasterized and depth-tested, vectorized over the batch.
+        the other people and the person's other parts, as one coverage
+        image per camera, with their per-pixel depth computed on demand and
+        kept. Per hypothesis and camera only the moved parts are outlined,
+        rasterized and depth-tested, vectorized over the batch.
 
         Parameters
         ----------
@@ -627,96 +1377,175 @@ class Synthesizer:
             moved = tuple(range(N_PARTS))
         prep = self._prepare_base(base, person, moved)
         kin = self._model(person).forward_kinematics(hyp)
-        return [self._changed_camera(cam, pc, person, unit, moved, kin)
-                for cam, pc in zip(self._cams, prep)]
+        return [self._changed_camera(ci, cam, pc, person, unit, moved, kin)
+                for ci, (cam, pc) in enumerate(zip(self._cams, prep))]
 
     def _prepare_base(self, base, person, moved):
-        """Per camera: the painted image of everything that does not move,
-        as painter's values ``(rank + 1) * (S + 1)`` (rank far to near, 0
-        background, the dtype's maximum outside the image, a 1-pixel border),
-        and the sorted depths of those parts."""
+        """Per camera: the coverage of everything that does not move
+        (``cover``: 0 background, 2 covered, 4 outside the image, with a
+        1-pixel border), its rasterized parts, and the per-pixel depth of its
+        nearest surface (``depth``, (H W,) float64, NaN until computed)."""
         key = (base.tobytes(), person, moved)
         hit = self._base_cache.get(key)
         if hit is not None:
             return hit
         R, c = self._kinematics(base)
         exclude = {person * N_PARTS + k for k in moved}
-        stride = len(moved) + 1
         prep = []
-        for cam in self._cams:
+        for cam, parts in zip(self._cams, self._rasterize_all(R, c, exclude)):
             W, H = cam.size
-            parts = self._rasterize_parts(cam, R, c, exclude)
-            drawn = [(float(p[4][0]), g) for g, p in enumerate(parts) if p is not None]
-            # Far to near; equal depths: the later index counts as nearer.
-            drawn.sort(key=lambda dg: (-dg[0], dg[1]))
-            n = len(drawn)
-            dtype = np.uint8 if (n + 1) * stride <= 255 else np.uint16
-            maxv = np.iinfo(dtype).max
-            values = np.full((H + 2, W + 2), maxv, dtype)
-            inner = values[1:-1, 1:-1]
-            inner[:] = 0
-            for rank, (_, g) in enumerate(drawn):
-                row0, cl, cr, (x0, y0, x1, y1), _ = parts[g]
-                rows = slice(y0 - row0, y1 - row0 + 1)
-                m = _span_masks(cl[None, rows], cr[None, rows], np.array([x0]), x1 - x0 + 1)[0]
-                inner[y0:y1 + 1, x0:x1 + 1][m] = (rank + 1) * stride
-            depths = np.array([d for d, _ in drawn], np.float32)
-            prep.append(dict(values=values, depths=depths, stride=stride, maxv=maxv,
-                             dtype=dtype))
+            cover = np.full((H + 2, W + 2), 4, np.uint8)
+            cover[1:-1, 1:-1] = 0
+            drawn = []
+            for g, p in enumerate(parts):
+                if p is None:
+                    continue
+                x0, y0, x1, y1 = p.box
+                cover[y0 + 1:y1 + 2, x0 + 1:x1 + 2][p.mask] = 2
+                drawn.append((g, p))
+            prep.append(dict(cover=cover, parts=drawn, depth=np.full(W * H, np.nan)))
         if len(self._base_cache) >= 4:
             self._base_cache.pop(next(iter(self._base_cache)))
         self._base_cache[key] = prep
         return prep
 
-    def _changed_camera(self, cam, pc, person, unit, moved, kin) -> ChangedView:
-        W, H = cam.size
-        polys, depths = [], []
-        for k in moved:
-            poly, depth = self._part(person, k, kin.rotations[:, k], kin.centers[:, k], cam)
-            polys.append(poly)
-            depths.append(depth)
-        depths = np.stack(depths, axis=1)                                   # (N, S)
-        dtype, maxv, stride = pc["dtype"], pc["maxv"], pc["stride"]
-        # Painter's value of each moved part: between the base parts farther
-        # and nearer than it (strictly farther counts), ordered among the
-        # moved parts by the same rule.
-        slot = np.sum(pc["depths"][None, None, :] > depths[..., None], axis=2)
-        sub = 1 + np.sum(depths[:, None, :] > depths[:, :, None], axis=2)
-        value = (slot * stride + sub).astype(dtype)                       # (N, S)
+    def _base_depth(self, ci, pc, flat):
+        """Depth (mm) of the nearest base surface at pixels ``flat`` (``y W +
+        x``; inf where no base part covers), computed once per pixel."""
+        D = pc["depth"][flat]
+        todo = np.isnan(D)
+        if not todo.any():
+            return D
+        u = np.unique(flat[todo])
+        W = self._cams[ci].size[0]
+        y, x = np.divmod(u, W)
+        z = np.full(u.size, np.inf)
+        xs, ys = self._rays[ci]
+        items, sels = [], []
+        for g, p in pc["parts"]:
+            r = y - p.row0
+            ok = (r >= 0) & (r < p.cl.size)
+            r = np.where(ok, r, 0)
+            sel = np.flatnonzero(ok & (p.cl[r] <= x) & (x <= p.cr[r]))
+            if sel.size:
+                items.append((g // N_PARTS, g % N_PARTS, p.place, None, xs[u[sel]], ys[u[sel]]))
+                sels.append(sel)
+        for sel, zg in zip(sels, self._batched("front", items)):
+            z[sel] = np.minimum(z[sel], zg)
+        pc["depth"][u] = z
+        return pc["depth"][flat]
 
+    def _changed_camera(self, ci, cam, pc, person, unit, moved, kin) -> ChangedView:
+        W, H = cam.size
+        polys, places = [], []
+        for k in moved:
+            poly, place = self._part(person, k, kin.rotations[:, k], kin.centers[:, k], cam)
+            polys.append(poly)
+            places.append(place)
         # Window of each hypothesis: bounding box of its moved parts + 1 px.
-        allp = np.concatenate(polys, axis=1)
-        with np.errstate(invalid="ignore"):
-            lo = np.floor(np.nanmin(allp, axis=1))
-            hi = np.ceil(np.nanmax(allp, axis=1))
-        finite = np.all(np.isfinite(lo), axis=1)
+        # (Polygons behind the camera are all NaN, which fmin/fmax skip.)
+        allp = np.ascontiguousarray(np.concatenate(polys, axis=1).transpose(0, 2, 1))
+        lo = np.floor(np.fmin.reduce(allp, axis=2))
+        hi = np.ceil(np.fmax.reduce(allp, axis=2))
+        finite = np.all(np.isfinite(lo) & np.isfinite(hi), axis=1)
         x_lo = np.clip(np.where(finite, lo[:, 0], 0), 0, W - 1).astype(np.int64) - 1
         x_hi = np.clip(np.where(finite, hi[:, 0], 0), 0, W - 1).astype(np.int64) + 1
         y_lo = np.clip(np.where(finite, lo[:, 1], 0), 0, H - 1).astype(np.int64) - 1
         y_hi = np.clip(np.where(finite, hi[:, 1], 0), 0, H - 1).astype(np.int64) + 1
-        Rn = int(np.max(y_hi - y_lo)) + 1
-        Cn = int(np.max(x_hi - x_lo)) + 1
+        # Hypotheses in consecutive chunks whose stacks of common windows
+        # stay small (cache-sized temporaries; a window fits its chunk).
+        rows, cols = y_hi - y_lo + 1, x_hi - x_lo + 1
+        points, counts = [], []
+        start, N = 0, len(x_lo)
+        while start < N:
+            stop, R_, C_ = start + 1, rows[start], cols[start]
+            while stop < N:
+                R2, C2 = max(R_, rows[stop]), max(C_, cols[stop])
+                if (stop + 1 - start) * R2 * C2 > _STACK_ELEMENTS:
+                    break
+                R_, C_, stop = R2, C2, stop + 1
+            sl = slice(start, stop)
+            pts, cnt = self._changed_chunk(
+                ci, cam, pc, person, unit, moved, [p[sl] for p in polys],
+                [p.subset(sl) for p in places], int(R_), int(C_), y_lo[sl], x_lo[sl])
+            points.append(pts)
+            counts.append(cnt)
+            start = stop
+        offsets = np.zeros(N + 1, np.int64)
+        np.cumsum(np.concatenate(counts), out=offsets[1:])
+        return ChangedView(cam.name, (W, H), np.concatenate(points), offsets)
+
+    def _changed_chunk(self, ci, cam, pc, person, unit, moved, polys, places, Rn, Cn, y_lo,
+                       x_lo):
+        """Contour pixels (M, 2) int32 and counts per hypothesis of one chunk
+        of hypotheses, in a stack of (Rn, Cn) windows placed at (x_lo, y_lo)
+        (or inward, at the image's far edges)."""
+        W, H = cam.size
         r0 = np.minimum(y_lo, H + 1 - Rn)
         c0 = np.minimum(x_lo, W + 1 - Cn)
         from numpy.lib.stride_tricks import sliding_window_view
 
-        others = sliding_window_view(pc["values"], (Rn, Cn))[r0 + 1, c0 + 1]   # (N, Rn, Cn)
+        # Base coverage code: 0 background, 2 covered, 4 outside the image.
+        code = sliding_window_view(pc["cover"], (Rn, Cn))[r0 + 1, c0 + 1]    # (N, Rn, Cn)
+        # Where base parts cover, when moved parts of other units share bit 1.
+        flat_base = (code == 2).reshape(-1) if len(moved) > len(UNIT_PARTS[unit]) else None
         own = None
+        masks = []
         for j, k in enumerate(moved):
             cl, cr = polygon_spans(polys[j], r0, Rn, cam.size)
-            v = _span_masks_fast(cl, cr, c0, Cn) * value[:, j, None, None]
+            m = _span_masks_fast(cl, cr, c0, Cn)
+            masks.append(m.reshape(-1))
             if UNIT_INDEX_OF_PART[k] == unit:
-                own = v if own is None else np.maximum(own, v, out=own)
+                own = m.copy() if own is None else np.logical_or(own, m, out=own)
             else:
-                others = np.maximum(others, v)
-        visible = own > others
-        O = np.where(visible, maxv, others)
-        m4 = np.minimum(np.minimum(O[:, :-2, 1:-1], O[:, 2:, 1:-1]),
-                        np.minimum(O[:, 1:-1, :-2], O[:, 1:-1, 2:]))
-        edge = visible[:, 1:-1, 1:-1]
-        edge &= m4 < own[:, 1:-1, 1:-1]
-        points, offsets = _nonzero_stack(edge, c0 + 1, r0 + 1)
-        return ChangedView(cam.name, (W, H), points, offsets)
+                code |= m.view(np.uint8) << 1
+        code |= own.view(np.uint8)
+        own_parts = [j for j, k in enumerate(moved) if UNIT_INDEX_OF_PART[k] == unit]
+        oth_parts = [j for j, k in enumerate(moved) if UNIT_INDEX_OF_PART[k] != unit]
+        per = Rn * Cn
+        memo = [None, None]
+
+        corner = r0 * W + c0        # image index of each window's (0, 0)
+
+        def pixels(idx):
+            if memo[0] is idx:
+                return memo[1]
+            h = idx // per
+            rem = idx - h * per
+            out = h, corner[h] + rem + (rem // Cn) * (W - Cn)
+            memo[0], memo[1] = idx, out
+            return out
+
+        def d_oth(idx):
+            h, flat = pixels(idx)
+            D = np.full(idx.size, np.inf)
+            covered = (code.reshape(-1)[idx] & 2) != 0 if flat_base is None else flat_base[idx]
+            sel = np.flatnonzero(covered)
+            if sel.size:
+                D[sel] = self._base_depth(ci, pc, flat[sel])
+            for j in oth_parts:
+                sel = np.flatnonzero(masks[j][idx])
+                if sel.size:
+                    z = self._front(ci, person, moved[j], places[j], flat[sel], h[sel])
+                    D[sel] = np.minimum(D[sel], z)
+            return D
+
+        def before(idx, D):
+            h, flat = pixels(idx)
+            res = np.zeros(idx.size, bool)
+            for j in own_parts:
+                sel = np.flatnonzero(masks[j][idx] & ~res)
+                if sel.size:
+                    res[sel] = self._before(ci, person, moved[j], places[j], flat[sel], D[sel],
+                                            h[sel])
+            return res
+
+        edge = _unit_contours(own, code, d_oth, before)
+        h = edge // per
+        rem = edge - h * per
+        r = rem // Cn
+        points = np.stack([c0[h] + (rem - r * Cn), r0[h] + r], axis=1).astype(np.int32)
+        return points, np.bincount(h, minlength=len(r0))
 
 
 def _span_masks_fast(cl, cr, c0, n_cols):
@@ -753,51 +1582,6 @@ def _spans_box(poly, size):
     box = (int(cl[filled].min()), y_lo + int(rows[0]), int(cr[filled].max()),
            y_lo + int(rows[-1]))
     return y_lo, cl, cr, box
-
-
-def _unit_edges(own, others):
-    """Contour pixels of a unit from depth images (B, R, C) of its own parts
-    and of everything else (inf background, -inf outside the image, which a
-    1-pixel border of the windows must hold): (B, R - 2, C - 2) bool.
-
-    ``p`` is a contour pixel when the unit is visible there (``own <
-    others``) and a 4-neighbour ``q`` where it is not visible shows
-    something farther than ``own(p)`` (``others(q) > own(p)``)."""
-    visible = own < others
-    O = np.where(visible, np.float32(-np.inf), others)
-    inner = own[:, 1:-1, 1:-1]
-    return visible[:, 1:-1, 1:-1] & (_max4(O) > inner)
-
-
-def _nonzero_xy(mask, x0, y0):
-    """(N, 2) int32 (x, y) of a 2-D bool mask, row-major, offset by (x0, y0)."""
-    import cv2
-
-    pts = cv2.findNonZero(mask.view(np.uint8))
-    if pts is None:
-        return np.zeros((0, 2), np.int32)
-    pts = pts.reshape(-1, 2)
-    pts[:, 0] += x0
-    pts[:, 1] += y0
-    return pts
-
-
-def _nonzero_stack(mask, x0, y0):
-    """Nonzero pixels of a stack of windows (N, R, C), each placed at
-    (x0[h], y0[h]): points (total, 2) int32 and offsets (N + 1,)."""
-    import cv2
-
-    N, R, C = mask.shape
-    pts = cv2.findNonZero(np.ascontiguousarray(mask).view(np.uint8).reshape(N * R, C))
-    if pts is None:
-        return np.zeros((0, 2), np.int32), np.zeros(N + 1, np.int64)
-    pts = pts.reshape(-1, 2)
-    h = pts[:, 1] // R
-    pts[:, 1] = pts[:, 1] - h * R + y0[h]
-    pts[:, 0] += x0[h].astype(np.int32)
-    offsets = np.zeros(N + 1, np.int64)
-    np.cumsum(np.bincount(h, minlength=N), out=offsets[1:])
-    return pts, offsets
 
 
 def unit_contours_from_depth(labels: np.ndarray, depth: np.ndarray, person=None) -> list:

@@ -57,36 +57,59 @@ def open_pose(model, rng):
     return pose
 
 
-def random_pose(model, rng):
-    """Any pose within the joint limits (hip abduction +-60, twists +-45,
+def random_poses(model, rng, n):
+    """n poses within the joint limits (hip abduction +-60, twists +-45,
     torso lean up to 20 degrees), rejecting those where a limb's outer half
-    lies inside another part (self-penetration)."""
+    lies inside another part (physically impossible self-penetration). The
+    joints themselves still interpenetrate: limb ends inside the torso at
+    shoulders and hips, thighs at the crotch, the neck inside head and
+    torso. Candidates are drawn and checked in batches."""
     lo, hi = DEFAULT_LIMITS.lower.copy(), DEFAULT_LIMITS.upper.copy()
     z = model.standing_root_z()
     lo[:6], hi[:6] = [-300, -300, z - 50, 0, -180, -180], [300, 300, z + 50, 20, 180, 180]
     lo[[15, 19]], hi[[15, 19]] = -60, 60
     lo[[16, 20]], hi[[16, 20]] = -45, 45
     shapes = model.part_shapes
-    while True:
-        pose = rng.uniform(lo, hi)
-        kin = model.forward_kinematics(pose)
-        ok = True
+    out = []
+    while len(out) < n:
+        poses = rng.uniform(lo, hi, (256, len(lo)))
+        kin = model.forward_kinematics(poses)
+        ok = np.ones(len(poses), bool)
         for k in range(3, 11):
             g = shapes[k].grid(7, 8)
-            w = g[g[:, 2] < 0] @ kin.rotations[k].T + kin.centers[k]
+            g = g[g[:, 2] < 0]
+            w = np.einsum("bij,mj->bmi", kin.rotations[:, k], g) + kin.centers[:, k, None]
             for j in range(11):
                 if j == k or (j == k - 1 and k % 2 == 0):
                     continue
-                p = (w - kin.centers[j]) @ kin.rotations[j]
-                if np.any(shapes[j].inside_outside(p) < 0.9):
-                    ok = False
-        if ok:
-            return pose
+                p = np.einsum("bmi,bij->bmj", w - kin.centers[:, j, None], kin.rotations[:, j])
+                ok &= ~np.any(shapes[j].inside_outside(p) < 0.9, axis=1)
+        out.extend(poses[ok])
+    return out[:n]
+
+
+#: Parts with at least this many visible reference pixels must reach IoU 0.98.
+#: Smaller slivers (a limb mostly behind the torso) have an IoU set by single
+#: boundary pixels: mismatches come one at a time along the outline (pixel
+#: centres within hundredths of a pixel of it), so the loss grows like
+#: perimeter / area; at 150 pixels each costs 0.7 % and three fail 0.98.
+#: Measured over 76 random and open poses x 4 cameras the worst part with
+#: >= 150 pixels had IoU 0.985 (0.979 at >= 100 pixels).
+MIN_PART_PX = 150
+#: Contour pixels of a unit farther than 1 px from the other path's contour
+#: (either way): at most 1 %, or 2 pixels for units of fewer than 200
+#: pixels. The strays are single silhouette pixels: a pixel centre within
+#: ~0.02 px of the true outline that the inscribed polygon misses (a 1-px
+#: hole where upper and lower limb meet makes its 4-neighbours contour
+#: pixels). Measured: at most 2 per unit over 1,495 unit views.
+MAX_STRAY_FRACTION, MAX_STRAY_PX = 0.01, 2
 
 
 def _compare(model, synth, rig, pose):
-    """Per part: (intersection, union, reference pixels); per unit: fast
-    contour pixels within 1 px of the reference and back."""
+    """Per part: (part, intersection, union, reference pixels); per unit:
+    (unit, fast contour pixels within 1 px of the reference's, fast contour
+    pixels, reference contour pixels within 1 px of the fast ones, reference
+    contour pixels)."""
     from scipy.ndimage import distance_transform_edt
 
     parts, contours = [], []
@@ -102,67 +125,138 @@ def _compare(model, synth, rig, pose):
                 continue
             d_fast = distance_transform_edt(~ref[u])[fast]
             d_ref = distance_transform_edt(~fast)[ref[u]]
-            contours.append(((d_fast <= 1).sum(), fast.sum(), (d_ref <= 1).sum(), ref[u].sum()))
+            contours.append((u, (d_fast <= 1).sum(), fast.sum(), (d_ref <= 1).sum(),
+                             ref[u].sum()))
     return np.array(parts), np.array(contours)
 
 
-def test_open_poses_match_reference(model, synth, rig):
-    """Limbs away from the torso, 3 poses x 4 distorted cameras. Parts with
-    >= 30 reference pixels, except the neck (embedded between head and
-    torso, same unit: IoU >= 0.6): IoU >= 0.95 each and >= 0.98 for at
-    least 90 % of them; pooled IoU over all parts >= 0.985; >= 99 % of
-    contour pixels within 1 px of the reference's, both ways, pooled."""
-    rng = np.random.default_rng(5)
-    parts, contours = [], []
-    for _ in range(3):
-        p, c = _compare(model, synth, rig, open_pose(model, rng))
-        parts.append(p)
-        contours.append(c)
-    parts, contours = np.concatenate(parts), np.concatenate(contours)
-    big = parts[:, 3] >= 30
+def _compare_all(model, synth, rig, poses):
+    parts, contours = zip(*(_compare(model, synth, rig, p) for p in poses))
+    return np.concatenate(parts), np.concatenate(contours)
+
+
+def _assert_agreement(parts, contours):
+    """The acceptance criterion: per-part IoU >= 0.98 for every part (the
+    neck included) with >= MIN_PART_PX reference pixels; per unit, contour
+    pixels within 1 px of the other path's contour both ways up to
+    max(1 %, 2 px); pooled >= 99.9 % both ways."""
     iou = parts[:, 1] / np.maximum(parts[:, 2], 1)
-    limbs = big & (parts[:, 0] != NECK)
-    low = [(PART_NAMES[int(k)], round(v, 3), int(n))
-           for k, v, n in zip(parts[limbs, 0], iou[limbs], parts[limbs, 3]) if v < 0.98]
-    assert np.min(iou[limbs]) >= 0.95, low
-    assert np.mean(iou[limbs] >= 0.98) >= 0.9, low
-    assert np.min(iou[big & (parts[:, 0] == NECK)]) >= 0.6
-    assert parts[:, 1].sum() / parts[:, 2].sum() >= 0.985
-    sums = contours.sum(axis=0)
-    assert sums[0] / sums[1] >= 0.99 and sums[2] / sums[3] >= 0.99
+    big = parts[:, 3] >= MIN_PART_PX
+    low = [(PART_NAMES[int(k)], round(float(v), 4), int(n))
+           for k, v, n in zip(parts[big, 0], iou[big], parts[big, 3]) if v < 0.98]
+    assert not low, low
+    assert np.any(big & (parts[:, 0] == NECK))           # the neck is tested, not excluded
+    for near, total in ((contours[:, 1], contours[:, 2]), (contours[:, 3], contours[:, 4])):
+        stray = total - near
+        allowed = np.maximum(MAX_STRAY_FRACTION * total, MAX_STRAY_PX)
+        assert np.all(stray <= allowed), contours[stray > allowed]
+        assert near.sum() / total.sum() >= 0.999
 
 
-def test_random_poses_match_reference(model, synth, rig):
-    """Any non-penetrating pose within the limits, 2 poses x 4 cameras:
-    painter's order by part-centre depth misorders overlapping parts of
-    different units, so only pooled figures are asserted: IoU over all
-    parts >= 0.96, contour pixels within 1 px >= 97.5 % both ways."""
-    rng = np.random.default_rng(11)
-    parts, contours = [], []
-    for _ in range(2):
-        p, c = _compare(model, synth, rig, random_pose(model, rng))
-        parts.append(p)
-        contours.append(c)
-    parts, contours = np.concatenate(parts), np.concatenate(contours)
-    assert parts[:, 1].sum() / parts[:, 2].sum() >= 0.96
-    sums = contours.sum(axis=0)
-    assert sums[0] / sums[1] >= 0.975 and sums[2] / sums[3] >= 0.975
+@pytest.fixture(scope="module")
+def interpenetrating(model):
+    """The standing rest pose (hanging arms inside the torso's sides, thighs
+    overlapping at the crotch, neck inside head and torso) and 5 random
+    poses within the joint limits."""
+    return [rest_pose((0.0, 0.0, model.standing_root_z()))] + random_poses(
+        model, np.random.default_rng(11), 5)
 
 
-def test_render_changed_equals_render(model, synth):
+def test_open_poses_match_reference(model, synth, rig):
+    """Limbs away from the torso, 3 poses x 4 distorted cameras."""
+    rng = np.random.default_rng(5)
+    parts, contours = _compare_all(model, synth, rig, [open_pose(model, rng) for _ in range(3)])
+    _assert_agreement(parts, contours)
+    assert parts[:, 1].sum() / parts[:, 2].sum() >= 0.995
+
+
+def test_random_poses_match_reference(model, synth, rig, interpenetrating):
+    """Poses within the joint limits where parts interpenetrate at the
+    shoulders, hips, crotch and neck and overlap across units (per-pixel
+    depth decides), 6 poses x 4 distorted cameras."""
+    parts, contours = _compare_all(model, synth, rig, interpenetrating)
+    _assert_agreement(parts, contours)
+    assert parts[:, 1].sum() / parts[:, 2].sum() >= 0.995
+
+
+def test_render_changed_equals_render(model, synth, interpenetrating):
     rng = np.random.default_rng(3)
-    base = open_pose(model, rng)
-    for unit, first in (("l_arm", 6), ("r_leg", 18)):
-        hyp = np.repeat(base[None], 12, axis=0)
-        hyp[:, first:first + 4] += rng.uniform(-20, 20, (12, 4))
-        hyp[:, first] = np.abs(hyp[:, first])
-        views = synth.render_changed(base, 0, unit, hyp)
-        u = ["torso_head", "l_arm", "r_arm", "l_leg", "r_leg"].index(unit)
-        for h in range(len(hyp)):
-            full = synth.render(hyp[h])
-            for c, v in enumerate(views):
-                np.testing.assert_array_equal(v.contour(h), full[c].contours[0][u])
-        assert views[0].offsets[-1] == len(views[0].points)
+    bases = [open_pose(model, rng), interpenetrating[0], interpenetrating[1]]
+    for base in bases:
+        for unit, first in (("l_arm", 6), ("r_leg", 18)):
+            hyp = np.repeat(base[None], 6, axis=0)
+            hyp[:, first:first + 4] += rng.uniform(-20, 20, (6, 4))
+            hyp[:, first] = np.clip(np.abs(hyp[:, first]), 0, 180)
+            views = synth.render_changed(base, 0, unit, hyp)
+            u = ["torso_head", "l_arm", "r_arm", "l_leg", "r_leg"].index(unit)
+            for h in range(len(hyp)):
+                full = synth.render(hyp[h])
+                for c, v in enumerate(views):
+                    np.testing.assert_array_equal(v.contour(h), full[c].contours[0][u])
+            assert views[0].offsets[-1] == len(views[0].points)
+
+
+def _first_hit(shape, o, d, n=4001):
+    """Brute force: for rays ``o + z d`` (o (3,), d (M, 3), part frame), the
+    first z inside the part (dense samples across the bounding box, then
+    bisection); inf for a miss."""
+    half = shape.bounding_half_extent
+    with np.errstate(divide="ignore"):
+        ta, tb = (-half - o) / d, (half - o) / d
+    z0 = np.max(np.minimum(ta, tb), axis=1)
+    z1 = np.min(np.maximum(ta, tb), axis=1)
+    zs = z0[:, None] + (z1 - z0)[:, None] * np.linspace(0.0, 1.0, n)
+    inside = shape.inside_outside(o + zs[..., None] * d[:, None]) < 1.0
+    first = np.argmax(inside, axis=1)
+    rows = np.arange(len(d))
+    lo, hi = zs[rows, np.maximum(first - 1, 0)], zs[rows, first]
+    for _ in range(50):
+        mid = 0.5 * (lo + hi)
+        m = shape.inside_outside(o + mid[:, None] * d) < 1.0
+        lo, hi = np.where(m, lo, mid), np.where(m, mid, hi)
+    return np.where(inside.any(axis=1), 0.5 * (lo + hi), np.inf)
+
+
+def test_ray_queries_match_brute_force(model):
+    """Per-pixel depth of the fast path: the front depth along a pixel's
+    ray (Newton's method, :class:`_Surface`) to 1e-4 mm, and the order test
+    against a given depth exactly, against dense sampling of F along the
+    ray; for the model's shapes and random tapered, squarish and diamond
+    shaped ones, rays through the inside and grazing the surface."""
+    from scipy.spatial.transform import Rotation
+
+    from hiatrack.body.superquadric import SuperQuadric
+    from hiatrack.render.synthesis import _Placed, _Surface
+
+    rng = np.random.default_rng(7)
+    shapes = list(dict.fromkeys(model.part_shapes))
+    shapes += [SuperQuadric(1.0, *rng.uniform(40, 200, 3), *rng.uniform(0.2, 1.6, 2),
+                            *rng.uniform(-0.3, 0.3, 2)) for _ in range(4)]
+    shapes += [SuperQuadric(1.0, 60, 60, 120, 1.3, 1.0, 0.2, 0.2),      # revolution, e1 > 1
+               SuperQuadric(1.0, 70, 50, 90, 0.22, 1.34, 0.25, 0.06)]   # boxy, tapered
+    for shape in shapes:
+        surface = _Surface(shape)
+        for _ in range(4):
+            Rc = Rotation.random(random_state=int(rng.integers(1 << 31))).as_matrix()[None]
+            tc = np.array([[*rng.uniform(-300, 300, 2), rng.uniform(2000, 4000)]])
+            place = _Placed.of(surface, Rc, tc)
+            # Targets inside the part, deep and within 2 % of the surface.
+            P = rng.uniform(-1, 1, (6000, 3)) * shape.bounding_half_extent
+            F = shape.inside_outside(P)
+            P = np.concatenate([P[F < 0.9][:8], P[(F > 0.98) & (F < 1.0)][:8]])
+            X = P @ Rc[0].T + tc[0]
+            xn, yn = X[:, 0] / X[:, 2], X[:, 1] / X[:, 2]
+            d = np.stack([xn, yn, np.ones_like(xn)], axis=1) @ Rc[0]
+            want = _first_hit(shape, -Rc[0].T @ tc[0], d)
+            assert np.all(np.isfinite(want))
+            got = surface.front(place, None, xn, yn)
+            np.testing.assert_allclose(got, want, atol=1e-4, err_msg=str(shape))
+            # before(D): nearer than D, for D from 300 mm before to 300 mm after.
+            delta = rng.uniform(0.01, 300, (len(P), 6)) * np.array([-1, -1, -1, 1, 1, 1])
+            D = want[:, None] + delta
+            res = surface.before(place, None, D.ravel(), np.arange(D.size),
+                                 (np.repeat(xn, 6), np.repeat(yn, 6)))
+            np.testing.assert_array_equal(res.reshape(D.shape), delta > 0, err_msg=str(shape))
 
 
 def test_render_changed_torso_and_two_people(model, synth):
