@@ -82,15 +82,7 @@ def write_synthetic_capture(out: str | Path, capture, *, reference: str | None =
         truth_in_reference_frame,
     )
 
-    out = Path(out).resolve()
-    if out.exists():
-        if not overwrite:
-            raise HiatrackError(f"{out}: already exists (use --overwrite to replace it)")
-        check_replaceable(out)
-    tmp = out.with_name(f".{out.name}.partial")
-    if tmp.exists():
-        shutil.rmtree(tmp)
-    tmp.mkdir(parents=True)
+    out, tmp = prepare_output(out, overwrite)
     ext = "." + image_format.lower().lstrip(".")
     try:
         write_board(tmp / "board.toml", capture.board)
@@ -148,8 +140,32 @@ def write_synthetic_capture(out: str | Path, capture, *, reference: str | None =
     return out
 
 
+def prepare_output(out, overwrite: bool) -> tuple[Path, Path]:
+    """Check that a synthetic output folder may be written (``--overwrite``
+    replaces only a synthetic folder) and make its empty temporary twin,
+    ``.<name>.partial`` beside it, to be renamed into place at the end.
+
+    Returns
+    -------
+    out : Path
+        Resolved.
+    tmp : Path
+    """
+    out = Path(out).resolve()
+    if out.exists():
+        if not overwrite:
+            raise HiatrackError(f"{out}: already exists (use --overwrite to replace it)")
+        check_replaceable(out)
+    tmp = out.with_name(f".{out.name}.partial")
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    tmp.mkdir(parents=True)
+    return out, tmp
+
+
 def check_replaceable(out: Path) -> None:
-    """``--overwrite`` replaces only a synthetic capture, never another folder."""
+    """``--overwrite`` replaces only a synthetic folder (one holding
+    ``ground_truth/scene.json``), never another folder."""
     if out.is_dir() and not (out / "ground_truth" / "scene.json").is_file():
         raise HiatrackError(f"{out}: not a synthetic capture (no ground_truth/scene.json); "
                             "refusing to replace it")

@@ -40,6 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hiatrack.actions.synth_calibration import check_replaceable, prepare_output
 from hiatrack.errors import HiatrackError
 
 DEFAULT_MOTION = "two-elbow-rotation"
@@ -201,24 +202,6 @@ def parse_frames_range(text: str | None, n_frames: int) -> range:
 
 
 # -- writing ---------------------------------------------------------------------------------
-def check_replaceable(out: Path) -> None:
-    """``--overwrite`` replaces only a synthetic folder, never another one."""
-    from hiatrack.actions.synth_calibration import check_replaceable as check
-
-    check(out)
-
-
-def _prepare(out, overwrite: bool) -> tuple[Path, Path]:
-    out = Path(out).resolve()
-    if out.exists():
-        if not overwrite:
-            raise HiatrackError(f"{out}: already exists (use --overwrite to replace it)")
-        check_replaceable(out)
-    tmp = out.with_name(f".{out.name}.partial")
-    if tmp.exists():
-        shutil.rmtree(tmp)
-    tmp.mkdir(parents=True)
-    return out, tmp
 
 
 def _finish(out: Path, tmp: Path) -> None:
@@ -289,7 +272,7 @@ def write_recording(out, settings: RecordingSettings, *, frames_range: str | Non
     model_text = dumps_model(model)
     ext = "." + settings.image_format
     total = len(rig) * (1 + len(frames))
-    out_path, tmp = _prepare(out_path, overwrite)
+    out_path, tmp = prepare_output(out_path, overwrite)
     try:
         with tqdm(total=total, desc="rendering", unit="img", leave=False,
                   disable=None if progress else True) as bar:
@@ -391,7 +374,7 @@ def write_acquisition(out, settings: AcquisitionSettings, *, overwrite: bool = F
         raise HiatrackError(f"{out_path}: already exists (use --overwrite to replace it)")
     spec = RenderSpec(blur_sigma=settings.blur, noise_sigma=settings.noise)
     views = synthesize_acquisition(model, tuple(settings.size), spec, settings.seed)
-    out_path, tmp = _prepare(out_path, overwrite)
+    out_path, tmp = prepare_output(out_path, overwrite)
     try:
         write_text_atomic(tmp / "calibration.toml", dumps_calibration(views.rig))
         for name in views.rig.names:
