@@ -209,17 +209,9 @@ class Camera:
         points_px : (*, 2) float64
         """
         xy = np.asarray(xy, dtype=np.float64)
-        x, y = xy[..., 0], xy[..., 1]
         d = np.zeros(12)
         d[: self.dist.size] = self.dist
-        k1, k2, p1, p2, k3, k4, k5, k6, s1, s2, s3, s4 = d
-        r2 = x * x + y * y
-        r4 = r2 * r2
-        r6 = r4 * r2
-        radial = (1 + k1 * r2 + k2 * r4 + k3 * r6) / (1 + k4 * r2 + k5 * r4 + k6 * r6)
-        a1 = 2 * x * y
-        xd = x * radial + p1 * a1 + p2 * (r2 + 2 * x * x) + s1 * r2 + s2 * r4
-        yd = y * radial + p1 * (r2 + 2 * y * y) + p2 * a1 + s3 * r2 + s4 * r4
+        xd, yd = distort(xy[..., 0], xy[..., 1], d)
         return np.stack([self.K[0, 0] * xd + self.K[0, 2], self.K[1, 1] * yd + self.K[1, 2]], -1)
 
     def pixels_to_normalized(self, points_px: np.ndarray) -> np.ndarray:
@@ -330,6 +322,34 @@ class Camera:
 
 
 # -- epipolar geometry -------------------------------------------------------
+def distort(x, y, coefficients):
+    """OpenCV's lens distortion of normalized coordinates (the model of
+    ``cv2.projectPoints``: rational radial, tangential, thin prism).
+
+    Parameters
+    ----------
+    x, y : (*,) float
+        Ideal normalized coordinates (camera x/z, y/z).
+    coefficients : sequence of 12
+        ``k1 k2 p1 p2 k3 k4 k5 k6 s1 s2 s3 s4``; each a scalar, or an array
+        that broadcasts against ``x`` (one camera per row).
+
+    Returns
+    -------
+    xd, yd : (*,) float64
+        Distorted normalized coordinates.
+    """
+    k1, k2, p1, p2, k3, k4, k5, k6, s1, s2, s3, s4 = coefficients
+    r2 = x * x + y * y
+    r4 = r2 * r2
+    r6 = r4 * r2
+    radial = (1 + k1 * r2 + k2 * r4 + k3 * r6) / (1 + k4 * r2 + k5 * r4 + k6 * r6)
+    a1 = 2 * x * y
+    xd = x * radial + p1 * a1 + p2 * (r2 + 2 * x * x) + s1 * r2 + s2 * r4
+    yd = y * radial + p1 * (r2 + 2 * y * y) + p2 * a1 + s3 * r2 + s4 * r4
+    return xd, yd
+
+
 def fundamental_matrix(camera_from: Camera, camera_to: Camera) -> np.ndarray:
     """Fundamental matrix between two cameras, in ideal (undistorted) pixels.
 

@@ -85,6 +85,7 @@ from hiatrack.body.pose import (
     UNIT_NAMES,
     UNIT_PARAMETERS,
 )
+from hiatrack.camera import distort
 from hiatrack.errors import HiatrackError
 
 N_UNITS = len(UNIT_NAMES)
@@ -196,20 +197,13 @@ class _Cam:
     def project(self, X, Y, Z):
         """Camera-frame coordinates (any equal shapes, mm) -> pixels (u, v),
         the formula of :meth:`Camera.camera_to_pixels`."""
-        k1, k2, p1, p2, k3, k4, k5, k6, s1, s2, s3, s4 = self.dist
         fx, fy, cx, cy = self.K
         inv_z = 1.0 / Z
         x = X * inv_z
         y = Y * inv_z
         if not any(self.dist):
             return fx * x + cx, fy * y + cy
-        r2 = x * x + y * y
-        r4 = r2 * r2
-        r6 = r4 * r2
-        radial = (1 + k1 * r2 + k2 * r4 + k3 * r6) / (1 + k4 * r2 + k5 * r4 + k6 * r6)
-        a1 = 2 * x * y
-        xd = x * radial + p1 * a1 + p2 * (r2 + 2 * x * x) + s1 * r2 + s2 * r4
-        yd = y * radial + p1 * (r2 + 2 * y * y) + p2 * a1 + s3 * r2 + s4 * r4
+        xd, yd = distort(x, y, self.dist)
         return fx * xd + cx, fy * yd + cy
 
 
@@ -241,15 +235,7 @@ class _CamStack:
         y = Y * inv_z
         if not self.distorted:
             return fx * x + cx, fy * y + cy
-        k1, k2, p1, p2, k3, k4, k5, k6, s1, s2, s3, s4 = (self.Dp[:, i].reshape(shape)
-                                                          for i in range(12))
-        r2 = x * x + y * y
-        r4 = r2 * r2
-        r6 = r4 * r2
-        radial = (1 + k1 * r2 + k2 * r4 + k3 * r6) / (1 + k4 * r2 + k5 * r4 + k6 * r6)
-        a1 = 2 * x * y
-        xd = x * radial + p1 * a1 + p2 * (r2 + 2 * x * x) + s1 * r2 + s2 * r4
-        yd = y * radial + p1 * (r2 + 2 * y * y) + p2 * a1 + s3 * r2 + s4 * r4
+        xd, yd = distort(x, y, [self.Dp[:, i].reshape(shape) for i in range(12)])
         return fx * xd + cx, fy * yd + cy
 
 
