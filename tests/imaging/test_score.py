@@ -1,0 +1,97 @@
+"""The hypothesis-scoring fast path equals the plain eq. 3.10 per camera,
+and ranks the true pose first."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hiatrack.body.pose import POSE_INDEX, UNIT_NAMES
+from hiatrack.errors import HiatrackError
+from hiatrack.imaging.chamfer import ChamferConfig, undirected_chamfer
+from hiatrack.imaging.score import SceneEdges, camera_terms, score_changed
+from tests.imaging.conftest import load_recording
+
+
+def arm_hypotheses(pose, rng, n):
+    hyp = np.repeat(pose[None], n, axis=0)
+    for name in ("l_shoulder_elevation", "l_shoulder_abduction", "l_shoulder_twist",
+                 "l_elbow_flexion"):
+        hyp[1:, POSE_INDEX[name]] += rng.uniform(-25, 25, n - 1)
+    return hyp
+
+
+@pytest.fixture(scope="module")
+def scene_and_views():
+    rec = load_recording("two-elbow-rotation")
+    t = 5
+    truth = rec.truth(t)
+    rng = np.random.default_rng(0)
+    unit = UNIT_NAMES.index("l_arm")
+    # scene: the true arm contour with some pixels jittered and some clutter
+    points, shapes = [], []
+    for view in truth:
+        h, w = view.labels.shape
+        per_unit = []
+        for u, c in enumerate(view.contours[0]):
+            c = c.copy()
+            if u == unit:
+                c = c + rng.integers(-1, 2, c.shape)
+                clutter = np.stack([rng.integers(0, w, 15), rng.integers(0, h, 15)], 1)
+                c = np.clip(np.concatenate([c, clutter]), 0, [w - 1, h - 1])
+            per_unit.append(c)
+        points.append([per_unit])
+        shapes.append((h, w))
+    scene = SceneEdges(points, shapes)
+    hyp = arm_hypotheses(rec.poses[t, 0], rng, 24)
+    views = rec.synthesizer.render_changed(rec.poses[t], 0, unit, hyp)
+    return scene, views, unit
+
+
+@pytest.mark.parametrize("method", ["pairs", "box"])
+@pytest.mark.parametrize("theta", [None, 8.0, 20.0])
+def test_fast_path_equals_full_image_undirected_chamfer(scene_and_views, theta, method):
+    scene, views, unit = scene_and_views
+    cfg = ChamferConfig(theta)
+    scores = score_changed(views, scene, 0, unit, cfg, method=method)
+    for c, view in enumerate(views):
+        for h in range(len(view.offsets) - 1):
+            want = undirected_chamfer(view.contour(h), scene.points[c][0][unit],
+                                      scene.shapes[c], cfg)
+            assert scores.per_camera[c, h] == pytest.approx(want, rel=1e-5, abs=1e-5)
+    np.testing.assert_allclose(scores.total, scores.per_camera.sum(axis=0))
+    mean = score_changed(views, scene, 0, unit, cfg, aggregate="mean")
+    np.testing.assert_allclose(mean.total, scores.total / len(views))
+
+
+def test_true_pose_scores_best(scene_and_views):
+    scene, views, unit = scene_and_views
+    total = score_changed(views, scene, 0, unit).total
+    assert np.argmin(total) == 0  # hypothesis 0 is the true pose
+    assert total[0] < 0.5 * np.median(total[1:])
+
+
+def test_empty_contours_and_empty_scene():
+    scene_map = np.full((20, 20), np.inf, np.float32)
+    model = np.array([[3, 3], [4, 4]], np.int32)
+    offsets = np.array([0, 0, 2])
+    cfg = ChamferConfig(10.0)
+    m, s = camera_terms(model, offsets, np.zeros((0, 2), np.int32), scene_map, cfg)
+    # no scene edges: model points rejected (θ), nothing to explain on the scene side
+    np.testing.assert_array_equal(m, [0.0, 10.0])
+    np.testing.assert_array_equal(s, [0.0, 0.0])
+    scene_pts = np.array([[3, 4]], np.int32)
+    from hiatrack.imaging.distance import distance_map
+
+    m, s = camera_terms(model, offsets, scene_pts, distance_map(scene_pts, (20, 20)), cfg)
+    np.testing.assert_allclose(s, [10.0, 1.0])  # no contour: the scene point costs θ
+
+
+def test_bad_arguments():
+    scene = SceneEdges([[[np.zeros((0, 2))] * 5]], [(10, 10)])
+    with pytest.raises(HiatrackError, match="aggregate"):
+        score_changed([None], scene, 0, 1, aggregate="max")
+    with pytest.raises(HiatrackError, match="method"):
+        score_changed([None], scene, 0, 1, method="kdtree")
+    with pytest.raises(HiatrackError, match="views"):
+        score_changed([], scene, 0, 1)
