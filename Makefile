@@ -68,12 +68,15 @@ fixtures: $(STAMP)
 bench: $(STAMP)
 	$(PY) bench/bench_calibration.py
 	$(PY) bench/bench_synthesis.py
+	$(PY) bench/bench_chamfer.py
+	$(PY) bench/bench_image_analysis.py
 
 experiments: $(STAMP)
 	$(PY) experiments/calibration_accuracy.py --fixture fixtures/calib-4cam
 	$(PY) experiments/opencv_agreement.py
 	$(PY) experiments/calibration_noise.py
 	$(PY) experiments/synthesis_on_recordings.py --out $(OUT)/synthesis
+	$(PY) experiments/image_analysis_on_recordings.py --debug-dir $(OUT)/image-analysis
 
 figures: $(STAMP) system-deps
 	$(PY) docs/make_figures.py

@@ -1,11 +1,14 @@
-"""Render the body-model figures of docs/body_model.md.
+"""Render the figures of docs/body_model.md and docs/image_analysis.md.
 
     .venv/bin/python docs/make_figures.py [--out docs/figures]
 
 writes ``joint_angles.png`` (the default model at rest and with each named
 angle of the left arm / leg and the torso set to a few values, seen from a
 fixed 3/4 front camera) and ``skeleton.png`` (the rest pose, front and side,
-with the joints and the skeleton offsets labelled). Needs pyrender with
+with the joints and the skeleton offsets labelled), and
+``image_analysis.png`` (the image analysis of frame 15 of the bundled
+``two-elbow-rotation`` recording, cameras FRONT and RIGHT, as in Figures
+3.12–3.16; this one needs no OpenGL). Needs pyrender with
 OpenGL through EGL (``libgl1 libegl1``; see docs/overlays.md). The output is
 deterministic for a given Mesa / OpenCV build.
 """
@@ -182,6 +185,35 @@ def skeleton_figure(renderer, model) -> np.ndarray:
     return mosaic(panels, columns=2, gap=4, background=(200, 200, 200))
 
 
+def image_analysis_figure() -> np.ndarray:
+    """Original, edges, foreground edges, robust axis and edge assignment of
+    frame 15 of fixtures/two-elbow-rotation (FRONT and RIGHT; the true pose
+    as the prediction)."""
+    import sys
+
+    root = Path(__file__).resolve().parent.parent
+    sys.path.insert(0, str(root))
+    from hiatrack.imaging.analysis import analyze_view
+    from hiatrack.imaging.axis import robust_axis
+    from hiatrack.imaging.debug import debug_pictures
+    from tests.imaging.conftest import load_recording
+
+    rec = load_recording("two-elbow-rotation")
+    t = 15
+    truth = rec.truth(t)
+    names = ("original", "edges", "foreground_edges", "axis", "assignment")
+    tiles, labels = [], []
+    for cam in ("FRONT", "RIGHT"):
+        i = rec.rig.names.index(cam)
+        image = rec.frame(cam, t)
+        a = analyze_view(image, rec.backgrounds[cam], predicted=truth[i], camera=cam)
+        pics = debug_pictures(image, a, predicted=truth[i],
+                              axis_fit=robust_axis(a.foreground.mask, rng=t))
+        tiles += [pics[n] for n in names]
+        labels += [f"{cam} {n.replace('_', ' ')}" for n in names]
+    return mosaic(tiles, labels, columns=len(names), gap=2)
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "figures")
@@ -190,6 +222,7 @@ def main(argv=None) -> int:
     with ShadedRenderer(n_u=25, n_v=36) as renderer:
         figures = {"joint_angles.png": joint_angles_figure(renderer, model),
                    "skeleton.png": skeleton_figure(renderer, model)}
+    figures["image_analysis.png"] = image_analysis_figure()
     for name, img in figures.items():
         path = args.out / name
         write_image(path, img)
