@@ -1015,6 +1015,7 @@ class Synthesizer:
             xy = camera.pixels_to_normalized(np.stack([xs, ys], axis=1).astype(np.float64))
             self._rays.append((np.ascontiguousarray(xy[:, 0]), np.ascontiguousarray(xy[:, 1])))
         self._base_cache: dict = {}
+        self._raster_cache: dict = {}
 
     # -- helpers ---------------------------------------------------------
     def _model(self, person: int):
@@ -1338,6 +1339,29 @@ class Synthesizer:
         each hypothesis, identical to ``render`` of the base poses with
         ``person``'s pose replaced by the hypothesis.
         """
+        (views,) = self.render_changed_units(base_poses, person, unit, hypotheses).values()
+        return views
+
+    def render_changed_units(self, base_poses, person: int, unit, hypotheses, units=None) -> dict:
+        """:meth:`render_changed` with the contours of several units.
+
+        With ``unit = "torso_head"`` every part of the person moves, and the
+        contours of any of the person's units can be drawn from the same
+        rasterization (e.g. the arms when the torso twists); for a limb,
+        only that limb's.
+
+        Parameters
+        ----------
+        base_poses, person, unit, hypotheses
+            As :meth:`render_changed`.
+        units : sequence of int or str, optional
+            Units whose contours to return (default: ``unit`` alone).
+
+        Returns
+        -------
+        dict of int to list of ChangedView
+            Unit index to one ChangedView per camera.
+        """
         base = self._check_poses(base_poses)
         if not 0 <= person < len(base):
             raise HiatrackError(f"synthesis: person {person} out of range 0..{len(base) - 1}")
@@ -1361,24 +1385,62 @@ class Synthesizer:
             moved = UNIT_PARTS[unit]
         else:
             moved = tuple(range(N_PARTS))
+        if units is None:
+            units = (unit,)
+        units = tuple(UNIT_NAMES.index(u) if isinstance(u, str) else int(u) for u in units)
+        moved_units = {int(UNIT_INDEX_OF_PART[k]) for k in moved}
+        if not units or any(u not in moved_units for u in units):
+            raise HiatrackError(f"synthesis: contours of {units} asked for hypotheses of "
+                                f"{UNIT_NAMES[unit]}; only units that move can be drawn")
         prep = self._prepare_base(base, person, moved)
         kin = self._model(person).forward_kinematics(hyp)
-        return [self._changed_camera(ci, cam, pc, person, unit, moved, kin)
-                for ci, (cam, pc) in enumerate(zip(self._cams, prep))]
+        per_camera = [self._changed_camera(ci, cam, pc, person, units, moved, kin)
+                      for ci, (cam, pc) in enumerate(zip(self._cams, prep))]
+        return {u: [views[i] for views in per_camera] for i, u in enumerate(units)}
 
     def _prepare_base(self, base, person, moved):
         """Per camera: the coverage of everything that does not move
         (``cover``: 0 background, 2 covered, 4 outside the image, with a
         1-pixel border), its rasterized parts, and the per-pixel depth of its
         nearest surface (``depth``, (H W,) float64, NaN until computed)."""
-        key = (base.tobytes(), person, moved)
+        # The moved parts are not drawn: their parameters do not matter.
+        masked = base.copy()
+        if len(moved) == N_PARTS:
+            masked[person] = 0.0
+        else:
+            masked[person, _UNIT_POSE_INDEX[UNIT_NAMES[int(UNIT_INDEX_OF_PART[moved[0]])]]] = 0.0
+        key = (masked.tobytes(), person, moved)
         hit = self._base_cache.get(key)
         if hit is not None:
             return hit
         R, c = self._kinematics(base)
         exclude = {person * N_PARTS + k for k in moved}
+        # Rasters of parts are kept by their placement: successive bases of a
+        # search share most parts.
+        K = len(base)
+        rasters, missing = {}, []
+        for g in range(K * N_PARTS):
+            if g in exclude:
+                continue
+            i, k = divmod(g, N_PARTS)
+            pkey = (i, k, R[i, k].tobytes(), c[i, k].tobytes())
+            got = self._raster_cache.get(pkey)
+            if got is None:
+                missing.append((g, pkey))
+            else:
+                rasters[g] = got
+        if missing:
+            todo = {g for g, _ in missing}
+            fresh = self._rasterize_all(R, c, set(range(K * N_PARTS)) - todo)
+            if len(self._raster_cache) > 4096:
+                self._raster_cache.clear()
+            for g, pkey in missing:
+                rasters[g] = self._raster_cache[pkey] = [fresh[ci][g]
+                                                         for ci in range(len(self._cams))]
+        all_parts = [[rasters[g][ci] if g in rasters else None for g in range(K * N_PARTS)]
+                     for ci in range(len(self._cams))]
         prep = []
-        for cam, parts in zip(self._cams, self._rasterize_all(R, c, exclude)):
+        for cam, parts in zip(self._cams, all_parts):
             W, H = cam.size
             cover = np.full((H + 2, W + 2), 4, np.uint8)
             cover[1:-1, 1:-1] = 0
@@ -1390,7 +1452,7 @@ class Synthesizer:
                 cover[y0 + 1:y1 + 2, x0 + 1:x1 + 2][p.mask] = 2
                 drawn.append((g, p))
             prep.append(dict(cover=cover, parts=drawn, depth=np.full(W * H, np.nan)))
-        if len(self._base_cache) >= 4:
+        if len(self._base_cache) >= 16:
             self._base_cache.pop(next(iter(self._base_cache)))
         self._base_cache[key] = prep
         return prep
@@ -1421,7 +1483,7 @@ class Synthesizer:
         pc["depth"][u] = z
         return pc["depth"][flat]
 
-    def _changed_camera(self, ci, cam, pc, person, unit, moved, kin) -> ChangedView:
+    def _changed_camera(self, ci, cam, pc, person, units, moved, kin) -> list[ChangedView]:
         W, H = cam.size
         polys, places = [], []
         for k in moved:
@@ -1441,7 +1503,7 @@ class Synthesizer:
         # Hypotheses in consecutive chunks whose stacks of common windows
         # stay small (cache-sized temporaries; a window fits its chunk).
         rows, cols = y_hi - y_lo + 1, x_hi - x_lo + 1
-        points, counts = [], []
+        points, counts = [[] for _ in units], [[] for _ in units]
         start, N = 0, len(x_lo)
         while start < N:
             stop, R_, C_ = start + 1, rows[start], cols[start]
@@ -1451,36 +1513,50 @@ class Synthesizer:
                     break
                 R_, C_, stop = R2, C2, stop + 1
             sl = slice(start, stop)
-            pts, cnt = self._changed_chunk(
-                ci, cam, pc, person, unit, moved, [p[sl] for p in polys],
+            chunk = self._changed_chunk(
+                ci, cam, pc, person, units, moved, [p[sl] for p in polys],
                 [p.subset(sl) for p in places], int(R_), int(C_), y_lo[sl], x_lo[sl])
-            points.append(pts)
-            counts.append(cnt)
+            for i, (pts, cnt) in enumerate(chunk):
+                points[i].append(pts)
+                counts[i].append(cnt)
             start = stop
-        offsets = np.zeros(N + 1, np.int64)
-        np.cumsum(np.concatenate(counts), out=offsets[1:])
-        return ChangedView(cam.name, (W, H), np.concatenate(points), offsets)
+        views = []
+        for i in range(len(units)):
+            offsets = np.zeros(N + 1, np.int64)
+            np.cumsum(np.concatenate(counts[i]), out=offsets[1:])
+            views.append(ChangedView(cam.name, (W, H), np.concatenate(points[i]), offsets))
+        return views
 
-    def _changed_chunk(self, ci, cam, pc, person, unit, moved, polys, places, Rn, Cn, y_lo,
+    def _changed_chunk(self, ci, cam, pc, person, units, moved, polys, places, Rn, Cn, y_lo,
                        x_lo):
-        """Contour pixels (M, 2) int32 and counts per hypothesis of one chunk
-        of hypotheses, in a stack of (Rn, Cn) windows placed at (x_lo, y_lo)
-        (or inward, at the image's far edges)."""
+        """Per unit of ``units``: contour pixels (M, 2) int32 and counts per
+        hypothesis of one chunk of hypotheses, in a stack of (Rn, Cn) windows
+        placed at (x_lo, y_lo) (or inward, at the image's far edges)."""
         W, H = cam.size
         r0 = np.minimum(y_lo, H + 1 - Rn)
         c0 = np.minimum(x_lo, W + 1 - Cn)
         from numpy.lib.stride_tricks import sliding_window_view
 
         # Base coverage code: 0 background, 2 covered, 4 outside the image.
-        code = sliding_window_view(pc["cover"], (Rn, Cn))[r0 + 1, c0 + 1]    # (N, Rn, Cn)
+        base_code = sliding_window_view(pc["cover"], (Rn, Cn))[r0 + 1, c0 + 1]  # (N, Rn, Cn)
+        square = [_span_masks_fast(*polygon_spans(polys[j], r0, Rn, cam.size), c0, Cn)
+                  for j in range(len(moved))]
+        masks = [m.reshape(-1) for m in square]
+        corner = r0 * W + c0        # image index of each window's (0, 0)
+        return [self._chunk_unit_contours(ci, pc, person, unit, moved, places, square, masks,
+                                          base_code, r0, c0, Rn, Cn, corner, W)
+                for unit in units]
+
+    def _chunk_unit_contours(self, ci, pc, person, unit, moved, places, square, masks, base_code,
+                             r0, c0, Rn, Cn, corner, W):
+        """Contours of one unit in a chunk (see :meth:`_changed_chunk`)."""
         # Where base parts cover, when moved parts of other units share bit 1.
-        flat_base = (code == 2).reshape(-1) if len(moved) > len(UNIT_PARTS[unit]) else None
+        flat_base = ((base_code == 2).reshape(-1) if len(moved) > len(UNIT_PARTS[unit])
+                     else None)
+        code = base_code.copy()
         own = None
-        masks = []
         for j, k in enumerate(moved):
-            cl, cr = polygon_spans(polys[j], r0, Rn, cam.size)
-            m = _span_masks_fast(cl, cr, c0, Cn)
-            masks.append(m.reshape(-1))
+            m = square[j]
             if UNIT_INDEX_OF_PART[k] == unit:
                 own = m.copy() if own is None else np.logical_or(own, m, out=own)
             else:
@@ -1490,8 +1566,6 @@ class Synthesizer:
         oth_parts = [j for j, k in enumerate(moved) if UNIT_INDEX_OF_PART[k] != unit]
         per = Rn * Cn
         memo = [None, None]
-
-        corner = r0 * W + c0        # image index of each window's (0, 0)
 
         def pixels(idx):
             if memo[0] is idx:

@@ -275,6 +275,16 @@ def test_render_changed_torso_and_two_people(model, synth):
     # The other person shows in the labels with the person offset.
     labels = synth.render(base)[0].labels
     assert labels.max() > 11
+    # Every unit's contours from one rasterization of the moved person.
+    units = synth.render_changed_units(base, 1, "torso_head", hyp, units=range(5))
+    assert sorted(units) == [0, 1, 2, 3, 4]
+    for h in range(len(hyp)):
+        full = synth.render(np.stack([a, hyp[h]]))
+        for u, per_camera in units.items():
+            for c, v in enumerate(per_camera):
+                np.testing.assert_array_equal(v.contour(h), full[c].contours[1][u])
+    with pytest.raises(HiatrackError, match="only units that move"):
+        synth.render_changed_units(base, 1, "l_arm", hyp[:1], units=["r_arm"])
 
 
 def test_contours_skip_internal_boundaries(model, synth):
