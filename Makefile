@@ -70,6 +70,7 @@ bench: $(STAMP)
 	$(PY) bench/bench_synthesis.py
 	$(PY) bench/bench_chamfer.py
 	$(PY) bench/bench_image_analysis.py
+	$(PY) bench/bench_tracking.py
 
 experiments: $(STAMP)
 	$(PY) experiments/calibration_accuracy.py --fixture fixtures/calib-4cam
@@ -77,6 +78,7 @@ experiments: $(STAMP)
 	$(PY) experiments/calibration_noise.py
 	$(PY) experiments/synthesis_on_recordings.py --out $(OUT)/synthesis
 	$(PY) experiments/image_analysis_on_recordings.py --debug-dir $(OUT)/image-analysis
+	$(PY) experiments/tracking_on_recordings.py --out $(OUT)/tracking
 
 figures: $(STAMP) system-deps
 	$(PY) docs/make_figures.py

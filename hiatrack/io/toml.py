@@ -64,3 +64,29 @@ def format_value(value) -> str:
     if isinstance(value, (list, tuple)):
         return "[" + ", ".join(format_value(v) for v in value) + "]"
     raise TypeError(f"cannot write {type(value).__name__} as TOML")
+
+
+def dumps_toml(data: dict) -> str:
+    """A nested dict as TOML text: scalars and lists first, then tables
+    (``[a.b]``) and arrays of tables (``[[a.stage]]``); dict values inside
+    tables become sub-tables, lists of dicts arrays of tables."""
+    lines: list[str] = []
+
+    def emit(table: dict, prefix: str) -> None:
+        scalars = {k: v for k, v in table.items() if not isinstance(v, dict)
+                   and not (isinstance(v, list) and v and all(isinstance(x, dict) for x in v))}
+        for k, v in scalars.items():
+            lines.append(f"{k} = {format_value(v)}")
+        for k, v in table.items():
+            name = f"{prefix}.{k}" if prefix else k
+            if isinstance(v, dict):
+                if any(not isinstance(x, dict) for x in v.values()) or not v:
+                    lines.extend(["", f"[{name}]"])
+                emit(v, name)
+            elif isinstance(v, list) and v and all(isinstance(x, dict) for x in v):
+                for item in v:
+                    lines.extend(["", f"[[{name}]]"])
+                    emit(item, name)
+
+    emit(data, "")
+    return "\n".join(lines).lstrip("\n") + "\n"

@@ -1,0 +1,286 @@
+"""Typed configuration of the tracker (§3.4, §3.5, §3.7), loadable from TOML.
+
+Defaults are the dissertation's (§3.7): angles searched ±15 degrees in steps
+of 5, positions ±10 cm in steps of 5 cm; the search space decomposed into
+torso (root position, torso elevation and abduction: 5 parameters, 200
+evaluations), then torso twist with both arms (9, 500), then the legs (8,
+400). Each stage is scored on the edges of the body units its parameters
+belong to.
+
+TOML layout (every key optional; unknown keys are rejected)::
+
+    prediction = "constant"        # or "acceleration"
+    prediction_window = 4          # T of the constant-acceleration fit
+    [search]
+    angle_step = 5.0
+    angle_bound = 15.0
+    position_step = 50.0
+    position_bound = 100.0
+    steps = { root_z = 25.0 }      # per-parameter overrides
+    bounds = { torso_twist = 30.0 }
+    [[search.stage]]               # the decomposition, in search order
+    name = "torso"
+    parameters = ["root_x", "root_y", "root_z", "torso_elevation", "torso_abduction"]
+    budget = 200
+    [[search.stage]]
+    ...
+    [chamfer]
+    threshold = 20.0
+    [analysis]
+    filter_threshold_px = 15.0
+    assignment_ratio = 0.8
+    [analysis.foreground]
+    threshold_sigma = 5.0
+    [lost]
+    score_px = 6.0
+    ratio = 2.5
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from hiatrack.body.pose import POSE_INDEX, POSE_NAMES, UNIT_NAMES, UNIT_PARAMETERS
+from hiatrack.errors import HiatrackError
+from hiatrack.imaging.analysis import AnalysisConfig
+from hiatrack.imaging.chamfer import ChamferConfig
+from hiatrack.imaging.foreground import ForegroundConfig
+
+PREDICTIONS = ("constant", "acceleration")
+_POSITIONS = ("root_x", "root_y", "root_z")
+
+
+def unit_of_parameter(name: str) -> int:
+    """Index into UNIT_NAMES of the unit a pose parameter belongs to."""
+    return next(u for u, unit in enumerate(UNIT_NAMES) if name in UNIT_PARAMETERS[unit])
+
+
+@dataclasses.dataclass(frozen=True)
+class SearchStage:
+    """One leaf of the search-space decomposition (eq. 3.12–3.14).
+
+    Attributes
+    ----------
+    name : str
+    parameters : tuple of str
+        Pose parameters searched in this stage (the others stay at their
+        current values: best for earlier stages, predicted for later ones).
+    budget : int
+        Hypotheses evaluated at most.
+    units : tuple of int
+        Body units whose edges score the stage: those its parameters belong
+        to (derived).
+    """
+
+    name: str
+    parameters: tuple
+    budget: int
+
+    def __post_init__(self):
+        params = tuple(self.parameters)
+        unknown = [p for p in params if p not in POSE_INDEX]
+        if unknown:
+            raise HiatrackError(f"search stage {self.name!r}: unknown parameter(s) "
+                                f"{', '.join(unknown)}; known: {', '.join(POSE_NAMES)}")
+        if not params or len(set(params)) != len(params):
+            raise HiatrackError(f"search stage {self.name!r}: parameters must be distinct and "
+                                "not empty")
+        if not (isinstance(self.budget, int) and self.budget >= 1):
+            raise HiatrackError(f"search stage {self.name!r}: budget must be an integer >= 1, "
+                                f"got {self.budget!r}")
+        object.__setattr__(self, "parameters", params)
+
+    @property
+    def indices(self) -> np.ndarray:
+        """(P,) int64 indices of the parameters in the pose vector."""
+        return np.array([POSE_INDEX[p] for p in self.parameters])
+
+    @property
+    def units(self) -> tuple:
+        return tuple(sorted({unit_of_parameter(p) for p in self.parameters}))
+
+
+DEFAULT_STAGES = (
+    SearchStage("torso", ("root_x", "root_y", "root_z", "torso_elevation", "torso_abduction"),
+                200),
+    SearchStage("arms", ("torso_twist",) + POSE_NAMES[6:14], 500),
+    SearchStage("legs", POSE_NAMES[14:22], 400),
+)
+
+
+@dataclasses.dataclass(frozen=True)
+class SearchConfig:
+    """The discretized neighbourhood of eq. 3.11 and its decomposition.
+
+    Attributes
+    ----------
+    angle_step, angle_bound : float, degrees
+        η and Δ± of every angle.
+    position_step, position_bound : float, mm
+        η and Δ± of the root position.
+    steps, bounds : dict of str to float
+        Per-parameter overrides.
+    stages : tuple of SearchStage
+        The leaves of the decomposition tree, in search order.
+    """
+
+    angle_step: float = 5.0
+    angle_bound: float = 15.0
+    position_step: float = 50.0
+    position_bound: float = 100.0
+    steps: dict = dataclasses.field(default_factory=dict)
+    bounds: dict = dataclasses.field(default_factory=dict)
+    stages: tuple = DEFAULT_STAGES
+
+    def __post_init__(self):
+        for name in ("angle_step", "angle_bound", "position_step", "position_bound"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0:
+                raise HiatrackError(f"search: {name} must be a positive number, got {v!r}")
+        for what in ("steps", "bounds"):
+            for k, v in getattr(self, what).items():
+                if k not in POSE_INDEX:
+                    raise HiatrackError(f"search.{what}: unknown parameter {k!r}")
+                if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0:
+                    raise HiatrackError(f"search.{what}.{k} must be a positive number, got {v!r}")
+        if not self.stages:
+            raise HiatrackError("search: at least one stage is needed")
+
+    def step_of(self, name: str) -> float:
+        if name in self.steps:
+            return float(self.steps[name])
+        return self.position_step if name in _POSITIONS else self.angle_step
+
+    def bound_of(self, name: str) -> float:
+        if name in self.bounds:
+            return float(self.bounds[name])
+        return self.position_bound if name in _POSITIONS else self.angle_bound
+
+
+@dataclasses.dataclass(frozen=True)
+class LostConfig:
+    """When a frame's fit is judged lost (§3.4 bootstrap re-used).
+
+    A person's frame is lost when its final score (mean undirected chamfer
+    distance per unit and camera, px) exceeds ``score_px``, or exceeds
+    ``ratio`` times the median score of the last ``window`` tracked frames.
+
+    Attributes
+    ----------
+    score_px : float
+    ratio : float
+    window : int
+    enabled : bool
+    """
+
+    score_px: float = 6.0
+    ratio: float = 2.5
+    window: int = 10
+    enabled: bool = True
+
+    def __post_init__(self):
+        if not self.score_px > 0 or not self.ratio > 1:
+            raise HiatrackError("lost: score_px must be > 0 and ratio > 1")
+        if not (isinstance(self.window, int) and self.window >= 1):
+            raise HiatrackError("lost: window must be an integer >= 1")
+
+
+@dataclasses.dataclass(frozen=True)
+class TrackConfig:
+    """Everything the tracker needs besides its inputs.
+
+    Attributes
+    ----------
+    search : SearchConfig
+    chamfer : ChamferConfig
+    analysis : AnalysisConfig
+    lost : LostConfig
+    prediction : {"constant", "acceleration"}
+        §3.5: the current state (default), or a second-degree polynomial
+        fitted to the last ``prediction_window`` states, extrapolated.
+    prediction_window : int
+    """
+
+    search: SearchConfig = SearchConfig()
+    chamfer: ChamferConfig = ChamferConfig()
+    analysis: AnalysisConfig = AnalysisConfig()
+    lost: LostConfig = LostConfig()
+    prediction: str = "constant"
+    prediction_window: int = 4
+
+    def __post_init__(self):
+        if self.prediction not in PREDICTIONS:
+            raise HiatrackError(f"prediction must be one of {', '.join(PREDICTIONS)}, got "
+                                f"{self.prediction!r}")
+        if not (isinstance(self.prediction_window, int) and self.prediction_window >= 3):
+            raise HiatrackError("prediction_window must be an integer >= 3 (a parabola needs 3 "
+                                "states)")
+
+
+def _dataclass_from(cls, table: dict, where: str, **converters):
+    if not isinstance(table, dict):
+        raise HiatrackError(f"{where}: must be a table")
+    fields = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(table) - fields)
+    if unknown:
+        raise HiatrackError(f"{where}: unknown key(s) {', '.join(unknown)}; known: "
+                            f"{', '.join(sorted(fields))}")
+    kwargs = {}
+    for k, v in table.items():
+        kwargs[k] = converters[k](v) if k in converters else v
+    try:
+        return cls(**kwargs)
+    except HiatrackError as exc:
+        raise HiatrackError(f"{where}: {exc}") from None
+    except TypeError as exc:
+        raise HiatrackError(f"{where}: {exc}") from None
+
+
+def config_from_dict(data: dict, where: str = "config") -> TrackConfig:
+    """A TrackConfig from a parsed TOML table (see the module docstring)."""
+
+    def stages(v):
+        if not isinstance(v, list):
+            raise HiatrackError(f"{where}: search.stage must be an array of tables")
+        return tuple(_dataclass_from(SearchStage, dict(s, parameters=tuple(s.get(
+            "parameters", ()))), f"{where}: search.stage[{i}]") for i, s in enumerate(v))
+
+    data = dict(data)
+    search = data.pop("search", {})
+    if isinstance(search, dict) and "stage" in search:
+        search = dict(search)
+        search["stages"] = search.pop("stage")
+    parts = {}
+    if search:
+        parts["search"] = _dataclass_from(SearchConfig, search, f"{where}: [search]",
+                                          stages=stages)
+    if "analysis" in data:
+        parts["analysis"] = _dataclass_from(
+            AnalysisConfig, data.pop("analysis"), f"{where}: [analysis]",
+            foreground=lambda v: _dataclass_from(ForegroundConfig, v,
+                                                 f"{where}: [analysis.foreground]"))
+    for key, cls in (("chamfer", ChamferConfig), ("lost", LostConfig)):
+        if key in data:
+            parts[key] = _dataclass_from(cls, data.pop(key), f"{where}: [{key}]")
+    parts.update(data)
+    return _dataclass_from(TrackConfig, parts, where)
+
+
+def config_to_dict(config: TrackConfig) -> dict:
+    """The resolved config as a TOML-ready dict (saved beside outputs)."""
+    search = dataclasses.asdict(config.search)
+    search["stage"] = [{"name": s.name, "parameters": list(s.parameters), "budget": s.budget}
+                       for s in config.search.stages]
+    del search["stages"]
+    analysis = dataclasses.asdict(config.analysis)
+    analysis["foreground"] = {k: v for k, v in analysis["foreground"].items() if v is not None}
+    out = {"prediction": config.prediction, "prediction_window": config.prediction_window,
+           "search": search,
+           "chamfer": {k: v for k, v in dataclasses.asdict(config.chamfer).items()
+                       if v is not None},
+           "analysis": {k: v for k, v in analysis.items() if v is not None},
+           "lost": dataclasses.asdict(config.lost)}
+    return out
+

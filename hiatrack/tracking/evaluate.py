@@ -1,0 +1,154 @@
+"""Scoring pose hypotheses by synthesis and chamfer matching (Figure 3.4).
+
+A :class:`StageEvaluator` scores the states of one search stage of one
+person: each state is a pose (the stage's parameters moved by lattice steps
+from the stage's origin), synthesized in every camera together with the
+other people, and scored by the robust chamfer distance of its units'
+contours against the scene edges assigned to those units
+(:func:`hiatrack.imaging.score.score_changed`), summed over cameras and over
+the stage's units.
+
+Best-first expansion evaluates the neighbours of one parent, each changed in
+one parameter. A neighbour that changes a limb parameter moves only that
+limb: only its contour is synthesized (``render_changed``) and only its unit
+is re-scored, the other units' scores are the parent's. That is exact
+except where the moved limb starts or stops covering another unit's
+outline in some view (an arm in front of the torso hides part of the
+torso's contour); those few pixels of the other unit are not re-scored
+(``exact=True`` re-synthesizes every unit of the stage for every
+neighbour, at several times the cost). A neighbour that changes a torso
+parameter moves the whole person, and every unit of the stage is
+synthesized from one rasterization (``render_changed_units``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hiatrack.body.pose import N_POSE, UNIT_NAMES
+from hiatrack.imaging.score import score_changed
+from hiatrack.tracking.config import unit_of_parameter
+
+N_UNITS = len(UNIT_NAMES)
+
+
+#: Up to this many whole-person hypotheses are synthesized by full renders
+#: (one rasterization gives every unit's contours), beyond by
+#: ``render_changed_units`` (vectorized over the batch); measured crossover.
+FULL_RENDER_MAX = 4
+
+
+def unit_scores(synth, scene, poses, person, hypotheses, units, chamfer) -> np.ndarray:
+    """(N, len(units)) scores of whole-person hypotheses, per unit (sum over
+    cameras of the undirected chamfer distance, px)."""
+    hypotheses = np.atleast_2d(hypotheses)
+    if len(hypotheses) <= FULL_RENDER_MAX:
+        from hiatrack.render.synthesis import ChangedView
+
+        rendered = []
+        for h in hypotheses:
+            base = np.array(poses, np.float64)
+            base[person] = h
+            rendered.append(synth.render(base))
+        views = {}
+        for u in units:
+            views[u] = []
+            for c in range(len(rendered[0])):
+                pts = [r[c].contours[person][u] for r in rendered]
+                offsets = np.concatenate([[0], np.cumsum([len(p) for p in pts])])
+                size = rendered[0][c].labels.shape[::-1]
+                views[u].append(ChangedView(rendered[0][c].camera, size,
+                                            np.concatenate(pts).reshape(-1, 2), offsets))
+    else:
+        views = synth.render_changed_units(poses, person, 0, hypotheses, units=units)
+    return np.stack([score_changed(views[u], scene, person, u, chamfer).total for u in units],
+                    axis=1)
+
+
+class StageEvaluator:
+    """The ``evaluate`` callback of :func:`~hiatrack.tracking.search.best_first`
+    for one stage of one person.
+
+    Parameters
+    ----------
+    synth : Synthesizer
+    scene : SceneEdges
+    poses : (K, 22) float
+        Current poses of everybody (the person's is the stage's origin).
+    person : int
+    stage : SearchStage
+    steps : (P,) float
+        η of the stage's parameters.
+    chamfer : ChamferConfig
+    exact : bool, keyword-only
+        Re-synthesize and re-score every unit of the stage for every state
+        (see the module docstring).
+    """
+
+    def __init__(self, synth, scene, poses, person, stage, steps, chamfer, *,
+                 exact: bool = False):
+        self.exact = bool(exact)
+        self.synth = synth
+        self.scene = scene
+        self.poses = np.array(poses, np.float64)
+        self.person = int(person)
+        self.origin = self.poses[person].copy()
+        self.index = stage.indices
+        self.steps = np.asarray(steps, np.float64)
+        self.units = stage.units
+        self.param_unit = np.array([unit_of_parameter(p) for p in stage.parameters])
+        self.chamfer = chamfer
+        self._scores: dict = {}
+        self.evaluations = 0
+
+    def pose_of(self, states) -> np.ndarray:
+        """(M, 22) poses of lattice states (M, P)."""
+        states = np.atleast_2d(states)
+        out = np.repeat(self.origin[None], len(states), axis=0)
+        out[:, self.index] += states * self.steps
+        return out
+
+    def _base(self, pose):
+        base = self.poses.copy()
+        base[self.person] = pose
+        return base
+
+    def __call__(self, parent, children) -> np.ndarray:
+        children = np.atleast_2d(np.asarray(children, np.int64))
+        hyp = self.pose_of(children)
+        self.evaluations += len(children)
+        if parent is None or self.exact:
+            per_unit = unit_scores(self.synth, self.scene, self._base(hyp[0]), self.person, hyp,
+                                   self.units, self.chamfer)
+        else:
+            parent = np.asarray(parent, np.int64)
+            parent_pose = self.pose_of(parent)[0]
+            per_unit = np.repeat(self._scores[parent.tobytes()][None], len(children), axis=0)
+            changed = np.argmax(np.abs(children - parent), axis=1)
+            groups = self.param_unit[changed]
+            base = self._base(parent_pose)
+            for u in np.unique(groups):
+                sel = np.flatnonzero(groups == u)
+                if u == 0:
+                    per_unit[sel] = unit_scores(self.synth, self.scene, base, self.person,
+                                                hyp[sel], self.units, self.chamfer)
+                else:
+                    views = self.synth.render_changed(base, self.person, int(u), hyp[sel])
+                    col = self.units.index(int(u))
+                    per_unit[sel, col] = score_changed(views, self.scene, self.person, int(u),
+                                                       self.chamfer).total
+        for c, s in zip(children, per_unit):
+            self._scores[c.tobytes()] = s
+        return per_unit.sum(axis=1)
+
+
+def final_scores(synth, scene, poses, chamfer) -> np.ndarray:
+    """(K,) score of every person's pose: the mean over units and cameras of
+    the undirected chamfer distance, px (the track's ``score``)."""
+    poses = np.asarray(poses, np.float64).reshape(-1, N_POSE)
+    out = np.empty(len(poses))
+    units = tuple(range(N_UNITS))
+    for k in range(len(poses)):
+        per_unit = unit_scores(synth, scene, poses, k, poses[k][None], units, chamfer)[0]
+        out[k] = per_unit.sum() / (N_UNITS * scene.n_cameras)
+    return out

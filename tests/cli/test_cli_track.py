@@ -1,0 +1,109 @@
+"""``hiatrack track`` over the bundled recordings: outputs, resume, bad input."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cli.main import main
+
+ROOT = Path(__file__).resolve().parent.parent.parent
+REC = ROOT / "fixtures" / "two-elbow-rotation"
+SMALL = """
+[[search.stage]]
+name = "torso"
+parameters = ["root_x", "root_y", "root_z", "torso_elevation", "torso_abduction"]
+budget = 12
+[[search.stage]]
+name = "arms"
+parameters = ["torso_twist", "l_shoulder_elevation", "l_shoulder_abduction",
+              "l_shoulder_twist", "l_elbow_flexion", "r_shoulder_elevation",
+              "r_shoulder_abduction", "r_shoulder_twist", "r_elbow_flexion"]
+budget = 20
+"""
+
+
+@pytest.fixture()
+def small_config(tmp_path):
+    p = tmp_path / "small.toml"
+    p.write_text(SMALL)
+    return p
+
+
+def run(*args):
+    return main(["-q", "track", *map(str, args)])
+
+
+def test_track_writes_every_output_and_resumes(tmp_path, small_config):
+    from hiatrack.io.track_h5 import read_track
+
+    out = tmp_path / "track.h5"
+    model = REC / "ground_truth" / "model.json"
+    init = REC / "ground_truth" / "track.h5"
+    rc = run(REC, "--model", model, "-o", out, "--config", small_config, "--init-pose", init,
+             "--frames", "0:2", "--video", tmp_path / "ov", "--plot", tmp_path / "p.png",
+             "--debug-dir", tmp_path / "dbg")
+    assert rc == 0
+    tr = read_track(out)
+    np.testing.assert_array_equal(tr.frames, [0, 1])
+    assert tr.status[0, 0] == 1 and tr.status[0, 1] == 0  # initialized, then tracked
+    assert np.all(tr.evaluations[0] == 32)
+    truth = read_track(init)
+    err = np.linalg.norm(tr.joints[0] - truth.joints[0, :2], axis=2).mean()
+    assert err < 30
+    assert (tmp_path / "track.h5.config.toml").is_file()
+    assert sorted(p.name for p in (tmp_path / "ov").iterdir()) == ["000000.png", "000001.png"]
+    assert (tmp_path / "p.png").stat().st_size > 1000
+    assert (tmp_path / "dbg" / "000001" / "FRONT_assignment.png").is_file()
+    # resume: two more frames after the finished ones
+    rc = run(REC, "--model", model, "-o", out, "--config", small_config, "--frames", "0:4",
+             "--resume")
+    assert rc == 0
+    tr = read_track(out)
+    np.testing.assert_array_equal(tr.frames, [0, 1, 2, 3])
+    assert tr.status[0, 2] == 0
+
+
+def test_bad_inputs_are_one_line_errors(tmp_path, small_config, capsys):
+    model = REC / "ground_truth" / "model.json"
+    bad_model = tmp_path / "model.json"
+    bad_model.write_text('{"format": "hiatrack-model"}')
+    assert run(REC, "--model", bad_model, "-o", tmp_path / "t.h5") == 2
+    assert "model.json" in capsys.readouterr().err
+    # a recording whose camera folder is missing
+    rec = tmp_path / "rec"
+    shutil.copytree(REC, rec, ignore=shutil.ignore_patterns("ground_truth"))
+    shutil.rmtree(rec / "LEFT")
+    assert run(rec, "--model", model, "-o", tmp_path / "t.h5") == 2
+    assert "LEFT" in capsys.readouterr().err
+    # an unreadable frame: an error naming it, or recorded as lost
+    rec2 = tmp_path / "rec2"
+    shutil.copytree(REC, rec2, ignore=shutil.ignore_patterns("ground_truth"))
+    (rec2 / "BACK" / "000001.jpg").write_bytes(b"not a jpeg")
+    init = REC / "ground_truth" / "track.h5"
+    out = tmp_path / "t2.h5"
+    args = [rec2, "--model", model, "-o", out, "--config", small_config, "--init-pose", init,
+            "--frames", "0:3"]
+    assert run(*args) == 2
+    err = capsys.readouterr().err
+    assert "BACK" in err and "frame 1" in err and err.count("\n") == 1
+    from hiatrack.io.track_h5 import read_track
+
+    assert list(read_track(out).frames) == [0]  # the finished frame is kept
+    assert run(*args, "--skip-bad-frames") == 0
+    tr = read_track(out)
+    np.testing.assert_array_equal(tr.status[0], [1, 2, 0])
+
+
+def test_help_explains_the_options():
+    from click.testing import CliRunner
+
+    from cli.track import track
+
+    res = CliRunner().invoke(track, ["--help"])
+    for opt in ("--model", "--resume", "--video", "--plot", "--debug-dir", "--people",
+                "--init-pose", "--skip-bad-frames", "--config", "--prediction"):
+        assert opt in res.output
