@@ -58,6 +58,9 @@ demo: $(STAMP) system-deps
 	$(HIATRACK) model export $(OUT)/model.json $(OUT)/body.glb \
 	    --pose 'l_shoulder_elevation=90,l_elbow_flexion=90,l_shoulder_twist=-90'
 	$(PY) experiments/synthesis_on_recordings.py --out $(OUT)/synthesis
+	$(HIATRACK) track fixtures/two-elbow-rotation --model fixtures/two-elbow-rotation/ground_truth/model.json \
+	    -o $(OUT)/tracking/two-elbow-rotation.h5 --frames 0:4 --video $(OUT)/tracking/two-elbow-rotation.mp4 \
+	    --plot $(OUT)/tracking/two-elbow-rotation.png
 
 test: $(STAMP) system-deps
 	$(PY) -m pytest -n $(PYTEST_JOBS) -q
