@@ -74,6 +74,7 @@ bench: $(STAMP)
 	$(PY) bench/bench_chamfer.py
 	$(PY) bench/bench_image_analysis.py
 	$(PY) bench/bench_tracking.py
+	$(PY) bench/bench_dtw.py
 
 experiments: $(STAMP)
 	$(PY) experiments/calibration_accuracy.py --fixture fixtures/calib-4cam
@@ -82,6 +83,9 @@ experiments: $(STAMP)
 	$(PY) experiments/synthesis_on_recordings.py --out $(OUT)/synthesis
 	$(PY) experiments/image_analysis_on_recordings.py --debug-dir $(OUT)/image-analysis
 	$(PY) experiments/tracking_on_recordings.py --out $(OUT)/tracking
+	$(PY) experiments/recognition_synthetic_streams.py
+	$(PY) experiments/recognition_two_elbow_rotation.py --out $(OUT)/recognition
+	$(PY) experiments/recognition_classify.py
 
 figures: $(STAMP) system-deps
 	$(PY) docs/make_figures.py
