@@ -25,11 +25,48 @@ from __future__ import annotations
 
 import numpy as np
 
-from hiatrack.body.pose import N_POSE, UNIT_NAMES
+from hiatrack.body.pose import N_POSE, POSE_INDEX, UNIT_NAMES
 from hiatrack.imaging.score import score_changed
 from hiatrack.tracking.config import unit_of_parameter
 
 N_UNITS = len(UNIT_NAMES)
+
+
+#: (elevation, abduction, twist) index triples of the Z-Y-Z rotations: the
+#: torso, the shoulders and the hips.
+EULER_TRIPLES = tuple((POSE_INDEX[f"{j}_elevation"], POSE_INDEX[f"{j}_abduction"],
+                       POSE_INDEX[f"{j}_twist"])
+                      for j in ("torso", "l_shoulder", "r_shoulder", "l_hip", "r_hip"))
+
+
+def canonical_angles(poses) -> np.ndarray:
+    """Poses with every negative Euler elevation folded back.
+
+    ``Rz(a) Ry(-e) Rz(t) = Rz(a + 180) Ry(e) Rz(t - 180)`` (eq. 3.3), so a
+    lattice state whose elevation steps below zero is the same rotation
+    with elevation ``|e|`` and abduction and twist turned by half a turn
+    (into [-180, 180)). Near zero elevation — the rest pose of arms and
+    legs — abduction and twist are nearly one rotation (gimbal lock), and a
+    limb swinging through the vertical (a walking leg) jumps in abduction by
+    up to 180 degrees; the fold lets the local search follow it through
+    the elevation alone.
+
+    Parameters
+    ----------
+    poses : (*, 22) float
+
+    Returns
+    -------
+    (*, 22) float64
+    """
+    out = np.array(poses, np.float64)
+    for e, a, t in EULER_TRIPLES:
+        neg = out[..., e] < 0
+        if np.any(neg):
+            out[..., e] = np.abs(out[..., e])
+            out[..., a] = np.where(neg, (out[..., a] + 360.0) % 360.0 - 180.0, out[..., a])
+            out[..., t] = np.where(neg, (out[..., t] + 360.0) % 360.0 - 180.0, out[..., t])
+    return out
 
 
 #: Up to this many whole-person hypotheses are synthesized by full renders
@@ -102,11 +139,12 @@ class StageEvaluator:
         self.evaluations = 0
 
     def pose_of(self, states) -> np.ndarray:
-        """(M, 22) poses of lattice states (M, P)."""
+        """(M, 22) poses of lattice states (M, P), negative elevations folded
+        (:func:`canonical_angles`)."""
         states = np.atleast_2d(states)
         out = np.repeat(self.origin[None], len(states), axis=0)
         out[:, self.index] += states * self.steps
-        return out
+        return canonical_angles(out)
 
     def _base(self, pose):
         base = self.poses.copy()

@@ -114,3 +114,24 @@ def test_config_round_trip_and_errors():
                                                      "budget": 7}], "steps": {"root_x": 10.0}},
                                "prediction": "acceleration"})
     assert custom.search.stages[0].budget == 7 and custom.search.step_of("root_x") == 10.0
+
+
+def test_folding_negative_elevations_keeps_the_pose():
+    from hiatrack.body import default_model
+    from hiatrack.tracking.evaluate import EULER_TRIPLES, canonical_angles
+
+    model = default_model()
+    rng = np.random.default_rng(0)
+    poses = np.zeros((40, 22))
+    poses[:, 2] = 1100
+    poses[:, 3:] = rng.uniform(-60, 60, (40, 19))
+    folded = canonical_angles(poses)
+    a, b = model.forward_kinematics(poses), model.forward_kinematics(folded)
+    np.testing.assert_allclose(a.joints, b.joints, atol=1e-9)
+    np.testing.assert_allclose(a.rotations, b.rotations, atol=1e-12)
+    for e, ab, tw in EULER_TRIPLES:
+        assert np.all(folded[:, e] >= 0)
+        for i in (ab, tw):
+            assert np.all((folded[:, i] >= -180) & (folded[:, i] <= 180))
+    keep = np.all(poses[:, [e for e, _, _ in EULER_TRIPLES]] >= 0, axis=1)
+    np.testing.assert_array_equal(folded[keep], poses[keep])
