@@ -75,6 +75,7 @@ bench: $(STAMP)
 	$(PY) bench/bench_image_analysis.py
 	$(PY) bench/bench_tracking.py
 	$(PY) bench/bench_dtw.py
+	$(PY) bench/bench_snake.py
 
 experiments: $(STAMP)
 	$(PY) experiments/calibration_accuracy.py --fixture fixtures/calib-4cam
@@ -86,6 +87,8 @@ experiments: $(STAMP)
 	$(PY) experiments/recognition_synthetic_streams.py
 	$(PY) experiments/recognition_two_elbow_rotation.py --out $(OUT)/recognition
 	$(PY) experiments/recognition_classify.py
+	$(PY) experiments/snake_accuracy.py
+	$(PY) experiments/snake_sequence.py
 
 figures: $(STAMP) system-deps
 	$(PY) docs/make_figures.py

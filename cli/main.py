@@ -24,6 +24,7 @@ COMMANDS = {
     "calibrate": ("cli.calibrate", "calibrate", "Calibrate a camera rig from board images."),
     "model": ("cli.model", "model", "Body-model utilities: default model, mesh export."),
     "recognize": ("cli.recognize", "recognize", "Recognize movements in pose tracks (DTW)."),
+    "snake": ("cli.snake", "snake", "Find or track Hermite deformable contours (chapter 4)."),
     "synth": ("cli.synth", "synth", "Make synthetic captures and recordings with ground truth."),
     "track": ("cli.track", "track", "Track the 3-D pose of people in a multi-view recording."),
 }
