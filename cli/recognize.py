@@ -116,10 +116,11 @@ def template(ctx, track, params, joints, frames, label, output, human, normaliza
               help="Weight of a path's first frame: its position j in the window, as printed "
                    "in eq. 3.19, or 1 (D is then the plain mean over the path, and the fast "
                    "matcher is incremental).")
-@click.option("--engine", type=click.Choice(["fast", "plain", "windows", "incremental"]),
+@click.option("--engine", type=click.Choice(["fast", "plain", "windows", "incremental", "numba"]),
               default="fast", show_default=True,
-              help="Matcher: fast picks incremental where it applies (unit start weight), "
-                   "else windows; plain runs one full DTW per frame (slow; same result).")
+              help="Matcher: fast uses the compiled numba kernels when numba is installed, "
+                   "else numpy: incremental where it applies (unit start weight), else windows; "
+                   "plain runs one full DTW per frame (slow; same result).")
 @click.option("--no-weights", is_flag=True,
               help="Ignore the templates' feature weights (plain L1 distance of eq. 3.16).")
 @click.option("--fill-gaps", type=click.IntRange(min=0), default=0, show_default=True,

@@ -175,7 +175,7 @@ class MatchOptions:
     prune : bool
         Skip frames whose lower bound exceeds the threshold.
     start_weight : {"eq3.19", "unit"}
-    engine : {"fast", "plain", "windows", "incremental"}
+    engine : {"fast", "plain", "windows", "incremental", "numba"}
     weighted : bool
         Use the templates' dimension weights.
     fill_gaps : int

@@ -37,7 +37,14 @@ Engines, equal bit for bit (tests check it; the arguments are below):
     in row 0, where eq. 3.19 is the same in both. For speed the stream is cut
     into chunks that are matched side by side, each started ``2M - 2``
     frames early, which by the same argument changes nothing.
+``"numba"``
+    The same two algorithms (``"incremental"`` where it applies, else
+    ``"windows"``) compiled with numba (:mod:`hiatrack.recognition._kernels`),
+    with the local distances and the pruning bound too: the same operations
+    in the same order, so again equal bit for bit. Resolves to
+    ``"numba-incremental"`` or ``"numba-windows"``.
 ``"fast"``
+    ``"numba"`` when numba can be imported; else, in numpy,
     ``"incremental"`` where it applies, else ``"windows"``.
 
 The dissertation's speed-ups, as options that every engine applies alike:
@@ -55,6 +62,7 @@ whose every path would use a lost frame have ``D(t) = NaN`` and start -1.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from collections.abc import Callable
 
 import numpy as np
@@ -66,11 +74,30 @@ from hiatrack.recognition.dtw import (
     backtrack,
     check_start_weight,
     cumulative,
+    feasible_lengths,
     local_distances,
     relevant_rows,
 )
 
-ENGINES = ("fast", "plain", "windows", "incremental")
+ENGINES = ("fast", "plain", "windows", "incremental", "numba")
+
+#: Frames (or windows) per call of a compiled kernel, between progress reports.
+_KERNEL_CHUNK = 16384
+
+
+@functools.cache
+def compiled_kernels():
+    """The numba kernels (:mod:`hiatrack.recognition._kernels`), or None when
+    numba cannot be imported: the numpy engines then do the work.
+
+    Imported here, on first use, so that importing the package (and
+    ``hiatrack --help``) never loads numba.
+    """
+    try:
+        from hiatrack.recognition import _kernels
+    except (ImportError, OSError):      # not installed, or its LLVM library fails to load
+        return None
+    return _kernels
 
 
 @dataclasses.dataclass(frozen=True)
@@ -89,7 +116,7 @@ class StreamConfig:
         ``t % every == 0``).
     prune_above : float or None
         Skip frames whose lower bound of ``D(t)`` exceeds this.
-    engine : {"fast", "plain", "windows", "incremental"}
+    engine : {"fast", "plain", "windows", "incremental", "numba"}
     """
 
     window: int | None = None
@@ -137,7 +164,9 @@ class StreamMatch:
     window : int
         N.
     engine : str
-        The engine that ran (``"fast"`` resolved).
+        The engine that ran: ``"plain"``, ``"windows"``, ``"incremental"``,
+        ``"numba-windows"`` or ``"numba-incremental"`` (``"fast"`` and
+        ``"numba"`` resolved).
     """
 
     dissimilarity: np.ndarray
@@ -152,8 +181,14 @@ def resolve_engine(config: StreamConfig, n_reference: int) -> str:
     """The engine ``config.engine`` stands for with a reference of M frames."""
     N = config.window_for(n_reference)
     incremental_ok = config.start_weight == "unit" and N >= 2 * n_reference - 1
+    algorithm = "incremental" if incremental_ok else "windows"
+    if config.engine == "numba" and compiled_kernels() is None:
+        raise HiatrackError("the numba engine needs the numba package (pip install numba); "
+                            "engine 'fast' falls back to numpy without it")
+    if config.engine == "numba" or (config.engine == "fast" and compiled_kernels() is not None):
+        return "numba-" + algorithm
     if config.engine == "fast":
-        return "incremental" if incremental_ok else "windows"
+        return algorithm
     if config.engine == "incremental" and not incremental_ok:
         raise HiatrackError("the incremental engine needs start_weight='unit' and a window of "
                             f"at least 2M - 1 = {2 * n_reference - 1} frames")
@@ -184,17 +219,50 @@ def match_stream(reference, stream, *, weights=None, config: StreamConfig = Stre
     M, T = reference.shape[0], stream.shape[0]
     N = config.window_for(M)
     engine = resolve_engine(config, M)
-    d_full = local_distances(reference, stream, w)
+    kernels = compiled_kernels() if engine.startswith("numba-") else None
+    if kernels is not None:             # one signature per kernel: C-contiguous float64
+        w = np.ascontiguousarray(w)
+        lost = np.isnan(stream).any(axis=1)
+    d_full = None
+    if engine != "numba-incremental" or config.prune_above is not None:
+        if kernels is not None:
+            d_full = kernels.local_distances(np.ascontiguousarray(reference),
+                                             np.ascontiguousarray(stream.T), w, lost)
+        else:
+            d_full = local_distances(reference, stream, w)
     evaluate = np.zeros(T, bool)
     evaluate[::config.every] = True
     if config.prune_above is not None:
+        if kernels is not None:
+            shortest, longest, _ = feasible_lengths(M)
+            bound = kernels.lower_bound(d_full, N, float(w.sum()), shortest, longest)
+        else:
+            bound = lower_bound(d_full, N, float(w.sum()))
         # a margin for the rounding of the bound's running sums
-        bound = lower_bound(d_full, N, float(w.sum()))
         evaluate &= ~(bound > config.prune_above * (1 + 1e-9) + 1e-9)
     cost = np.full(T, np.nan)
     start = np.full(T, -1, np.int64)
     ts = np.flatnonzero(evaluate)
-    if engine == "plain":
+    if engine == "numba-windows":
+        for a in range(0, len(ts), _KERNEL_CHUNK):
+            chunk = ts[a:a + _KERNEL_CHUNK]
+            kernels.match_windows(d_full, chunk, N, config.start_weight == "eq3.19", cost, start)
+            if progress is not None:
+                progress(len(chunk))
+    elif engine == "numba-incremental":
+        # carried from chunk to chunk: S and starts of three columns, d of two
+        S, St, Dc = np.full((3, M), np.inf), np.full((3, M), -1.0), np.full((2, M), np.inf)
+        reference_by_feature = np.ascontiguousarray(reference.T)
+        stream_c = np.ascontiguousarray(stream)
+        for f0 in range(0, T, _KERNEL_CHUNK):
+            f1 = min(f0 + _KERNEL_CHUNK, T)
+            kernels.match_incremental(reference_by_feature, stream_c, w, lost, f0, f1, S, St, Dc,
+                                      cost, start)
+            if progress is not None:
+                progress(f1 - f0)
+        cost[~evaluate] = np.nan
+        start[~evaluate] = -1
+    elif engine == "plain":
         _plain(d_full, stream, reference, w, N, config.start_weight, ts, cost, start, progress)
     elif engine == "windows":
         _windows(d_full, M, N, config.start_weight, ts, cost, start, progress, stream,
@@ -323,8 +391,6 @@ def lower_bound(d_full: np.ndarray, window: int, weight_sum: float) -> np.ndarra
         ``<= D(t)`` wherever ``D(t)`` is defined (``inf`` where no path can
         exist).
     """
-    from hiatrack.recognition.dtw import feasible_lengths
-
     M, T = d_full.shape
     N = int(window)
     rows = np.zeros(T)
@@ -335,7 +401,8 @@ def lower_bound(d_full: np.ndarray, window: int, weight_sum: float) -> np.ndarra
             return np.full(T, np.inf)
         m = sliding_min(d_full[i], far - near + 1)   # min over f in [t' - (far-near), t']
         shifted = np.full(T, np.inf)
-        shifted[near:] = m[:T - near]                # t' = t - near
+        if near < T:
+            shifted[near:] = m[:T - near]            # t' = t - near
         rows += (1.0 if i < 2 else 1.5) * shifted
     column = d_full.min(axis=0)
     prefix = np.concatenate([[0.0], np.cumsum(np.where(np.isfinite(column), column, 0.0))])

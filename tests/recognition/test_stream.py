@@ -12,7 +12,12 @@ from hypothesis import strategies as st
 
 from hiatrack.errors import HiatrackError
 from hiatrack.recognition import StreamConfig, detect, dtw, local_distances, match_stream
-from hiatrack.recognition.stream import lower_bound, resolve_engine, sliding_min
+from hiatrack.recognition.stream import (
+    compiled_kernels,
+    lower_bound,
+    resolve_engine,
+    sliding_min,
+)
 from hiatrack.recognition.synthetic import smooth_random, stream_with_occurrences
 
 
@@ -49,10 +54,13 @@ def test_fast_engines_equal_the_plain_one(pair, start_weight, window_extra, ever
     _same(plain, match_stream(R, X, config=StreamConfig(engine="windows", **cfg)))
     fast = match_stream(R, X, config=StreamConfig(engine="fast", **cfg))
     _same(plain, fast)
+    # "fast" is the numba engine where numba is installed (tests/recognition/test_kernels.py)
+    algorithm = fast.engine.removeprefix("numba-")
     if start_weight == "unit" and (window is None or window >= 2 * M - 1):
-        assert fast.engine == "incremental"
+        assert algorithm == "incremental"
+        _same(plain, match_stream(R, X, config=StreamConfig(engine="incremental", **cfg)))
     else:
-        assert fast.engine == "windows"
+        assert algorithm == "windows"
 
 
 def test_plain_is_one_dtw_per_window():
@@ -78,6 +86,8 @@ def test_fast_engines_on_a_long_stream():
         plain = match_stream(R, X[:400], config=StreamConfig(engine="plain", **cfg))
         fast = match_stream(R, X, config=StreamConfig(**cfg))
         _same(plain, match_stream(R, X[:400], config=StreamConfig(**cfg)))
+        numpy_engine = "incremental" if sw == "unit" else "windows"
+        _same(fast, match_stream(R, X, config=StreamConfig(engine=numpy_engine, **cfg)))
         assert np.all(np.isnan(fast.dissimilarity[700:703]))
         # no match crosses the lost frames
         ok = np.flatnonzero(np.isfinite(fast.dissimilarity[703:760])) + 703
@@ -123,9 +133,12 @@ def test_sliding_min(values, width):
 
 
 def test_engine_choice_and_config_errors():
-    assert resolve_engine(StreamConfig(start_weight="unit"), 10) == "incremental"
-    assert resolve_engine(StreamConfig(start_weight="unit", window=12), 10) == "windows"
-    assert resolve_engine(StreamConfig(), 10) == "windows"
+    compiled = "numba-" if compiled_kernels() is not None else ""
+    assert resolve_engine(StreamConfig(start_weight="unit"), 10) == compiled + "incremental"
+    assert resolve_engine(StreamConfig(start_weight="unit", window=12), 10) == (
+        compiled + "windows")
+    assert resolve_engine(StreamConfig(), 10) == compiled + "windows"
+    assert resolve_engine(StreamConfig(engine="windows", start_weight="unit"), 10) == "windows"
     with pytest.raises(HiatrackError, match="incremental"):
         resolve_engine(StreamConfig(engine="incremental"), 10)
     for bad in (dict(window=0), dict(every=0), dict(prune_above=-1.0), dict(engine="gpu"),
