@@ -48,3 +48,44 @@ def current_command() -> str:
     if argv and argv[0].endswith(("__main__.py", "hiatrack")):
         argv[0] = "hiatrack"
     return " ".join(shlex.quote(a) for a in argv)
+
+
+def open_h5(path, fmt: str, what: str):
+    """Open a hiatrack HDF5 file for reading, checking its ``format``.
+
+    Parameters
+    ----------
+    path : path
+    fmt : str
+        The expected root attribute ``format`` (e.g. ``"hiatrack-track"``).
+    what : str
+        What the file is, for messages (``"track"``, ``"template"``, ...).
+
+    Returns
+    -------
+    h5py.File
+        Open for reading (use it as a context manager).
+
+    Raises
+    ------
+    HiatrackError
+        Naming the file: missing, not HDF5, or another format.
+    """
+    from pathlib import Path
+
+    import h5py
+
+    path = Path(path)
+    if not path.is_file():
+        raise HiatrackError(f"{path}: {what} file not found")
+    try:
+        h5 = h5py.File(path, "r")
+    except OSError as exc:
+        raise HiatrackError(f"{path}: not an HDF5 file ({exc})") from None
+    found = h5.attrs.get("format")
+    if isinstance(found, bytes):
+        found = found.decode()
+    if found != fmt:
+        h5.close()
+        raise HiatrackError(f"{path}: format is {found!r}, expected {fmt!r}")
+    return h5

@@ -174,19 +174,10 @@ def read_contours(path: str | Path) -> ContourTrack:
     HiatrackError
         When the file is missing, not HDF5, or not a hiatrack contours file.
     """
-    import h5py
+    from hiatrack.io.common import open_h5
 
     path = Path(path)
-    if not path.is_file():
-        raise HiatrackError(f"{path}: contours file not found")
-    try:
-        h5 = h5py.File(path, "r")
-    except OSError as exc:
-        raise HiatrackError(f"{path}: not an HDF5 file ({exc})") from None
-    with h5:
-        fmt = h5.attrs.get("format")
-        if fmt != FORMAT:
-            raise HiatrackError(f"{path}: format is {fmt!r}, not {FORMAT!r}")
+    with open_h5(path, FORMAT, "contours") as h5:
         missing = [k for k in ("control_points", "tangents_in", "tangents_out", "energy",
                                "transform", "polyline") if k not in h5]
         if missing:

@@ -115,21 +115,11 @@ def write_matches(path: str | Path, matches: Matches, *, command: str | None = N
 
 def read_matches(path: str | Path) -> Matches:
     """Load a match file."""
-    import h5py
-
+    from hiatrack.io.common import open_h5
     from hiatrack.recognition.detect import Detection
 
     path = Path(path)
-    if not path.is_file():
-        raise HiatrackError(f"{path}: match file not found")
-    try:
-        h5 = h5py.File(path, "r")
-    except OSError as exc:
-        raise HiatrackError(f"{path}: not an HDF5 file ({exc})") from None
-    with h5:
-        fmt = _text(h5.attrs.get("format"))
-        if fmt != FORMAT:
-            raise HiatrackError(f"{path}: format is {fmt!r}, expected {FORMAT!r}")
+    with open_h5(path, FORMAT, "match") as h5:
         try:
             frames = h5["frames"][()]
             curves = []

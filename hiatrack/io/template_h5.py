@@ -59,24 +59,12 @@ def read_template(path: str | Path):
     -------
     Template
     """
-    import h5py
-
+    from hiatrack.io.common import open_h5
     from hiatrack.recognition.features import FeatureSpec
     from hiatrack.recognition.templates import Template
 
     path = Path(path)
-    if not path.is_file():
-        raise HiatrackError(f"{path}: template file not found")
-    try:
-        h5 = h5py.File(path, "r")
-    except OSError as exc:
-        raise HiatrackError(f"{path}: not an HDF5 file ({exc})") from None
-    with h5:
-        fmt = h5.attrs.get("format")
-        if isinstance(fmt, bytes):
-            fmt = fmt.decode()
-        if fmt != FORMAT:
-            raise HiatrackError(f"{path}: format is {fmt!r}, expected {FORMAT!r}")
+    with open_h5(path, FORMAT, "template") as h5:
         try:
             features = h5["features"][()]
             names = [s.decode() if isinstance(s, bytes) else str(s)

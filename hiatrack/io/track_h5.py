@@ -272,19 +272,10 @@ class TrackWriter:
 
 def read_track(path: str | Path) -> Track:
     """Load a pose track; errors name the file and the missing dataset."""
-    import h5py
+    from hiatrack.io.common import open_h5
 
     path = Path(path)
-    if not path.is_file():
-        raise HiatrackError(f"{path}: track file not found")
-    try:
-        h5 = h5py.File(path, "r")
-    except OSError as exc:
-        raise HiatrackError(f"{path}: not an HDF5 file ({exc})") from None
-    with h5:
-        fmt = h5.attrs.get("format")
-        if fmt != FORMAT:
-            raise HiatrackError(f"{path}: format is {fmt!r}, expected {FORMAT!r}")
+    with open_h5(path, FORMAT, "track") as h5:
         try:
             frames = h5["frames"][()].astype(np.int64)
             humans = h5["humans"]
