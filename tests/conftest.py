@@ -8,6 +8,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import settings
+
+# Property tests draw the same examples on every run and machine (a fresh
+# clone has no example database): a failure is reproducible, never luck.
+settings.register_profile("hiatrack", derandomize=True)
+settings.load_profile("hiatrack")
 
 ROOT = Path(__file__).resolve().parent.parent
 FIXTURES = ROOT / "fixtures"

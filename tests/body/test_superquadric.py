@@ -301,7 +301,9 @@ def test_normals_are_the_normalized_gradient_and_point_outward(q, seed):
     assert n.shape == (60, 3)
     np.testing.assert_allclose(np.linalg.norm(n, axis=-1), 1.0, atol=1e-12)
     assert np.all(np.einsum("ij,ij->i", n, p) > 0)
-    h = 1e-5 * min(q.a * q.a1, q.a * q.a2, q.a * q.a3)
+    # a small step: squarish shapes (e2 = 0.25: exponent 8) curve sharply, and
+    # the central difference's error grows with the step squared
+    h = 1e-7 * min(q.a * q.a1, q.a * q.a2, q.a * q.a3)
     g = numerical_gradient(q, p, h)
     g /= np.linalg.norm(g, axis=-1, keepdims=True)
     np.testing.assert_allclose(n, g, atol=1e-5)
