@@ -9,7 +9,9 @@ two-person ``handshake`` starts from its true first poses (the bootstrap
 handles one person not overlapping others).
 
 Usage: python experiments/tracking_on_recordings.py [RECORDING ...] [--frames A:B]
-           [--out DIR]
+           [--out DIR] [--from-truth]
+``--from-truth`` starts every recording from its true first poses (the
+tracking alone, without the bootstrap).
 Writes DIR/<recording>/track.h5 and overlay.mp4 (default out/tracking).
 """
 
@@ -33,6 +35,8 @@ def main(argv=None) -> int:
     ap.add_argument("--frames", default=None, help="A:B, frames A .. B-1")
     ap.add_argument("--out", type=Path, default=ROOT / "out" / "tracking")
     ap.add_argument("--no-video", action="store_true")
+    ap.add_argument("--from-truth", action="store_true",
+                    help="start from the true first poses, not the bootstrap")
     args = ap.parse_args(argv)
     from hiatrack.actions.track import run_track
     from hiatrack.io.track_h5 import read_track
@@ -45,7 +49,7 @@ def main(argv=None) -> int:
         truth = read_track(rec / "ground_truth" / "track.h5")
         people = truth.n_humans
         out = args.out / name
-        init = truth.poses[:, 0] if people > 1 else None
+        init = truth.poses[:, 0] if people > 1 or args.from_truth else None
         summary = run_track(rec, rec / "ground_truth" / "model.json", out / "track.h5",
                             n_people=people, init_pose=init, frames=frames,
                             video=None if args.no_video else out / "overlay.mp4",
