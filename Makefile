@@ -76,7 +76,10 @@ bench: $(STAMP)
 	$(PY) bench/bench_tracking.py
 	$(PY) bench/bench_dtw.py
 	$(PY) bench/bench_snake.py
+	$(PY) bench/bench_head_ekf.py
 
+# A leading "-": the script exits 1 while one of its issue's acceptance
+# targets is missed (it says which); make goes on to the next.
 experiments: $(STAMP)
 	$(PY) experiments/calibration_accuracy.py --fixture fixtures/calib-4cam
 	$(PY) experiments/opencv_agreement.py
@@ -89,6 +92,7 @@ experiments: $(STAMP)
 	$(PY) experiments/recognition_classify.py
 	$(PY) experiments/snake_accuracy.py
 	$(PY) experiments/snake_sequence.py
+	-$(PY) experiments/head_ekf_accuracy.py
 
 figures: $(STAMP) system-deps
 	$(PY) docs/make_figures.py

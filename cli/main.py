@@ -22,6 +22,7 @@ from hiatrack.errors import HiatrackError
 #: name -> (module, attribute, one-line help shown by ``hiatrack --help``)
 COMMANDS = {
     "calibrate": ("cli.calibrate", "calibrate", "Calibrate a camera rig from board images."),
+    "head-ekf": ("cli.head_ekf", "head_ekf", "Head motion and structure by EKF (ch. 5)."),
     "model": ("cli.model", "model", "Body-model utilities: default model, mesh export."),
     "recognize": ("cli.recognize", "recognize", "Recognize movements in pose tracks (DTW)."),
     "snake": ("cli.snake", "snake", "Find or track Hermite deformable contours (chapter 4)."),

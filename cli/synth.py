@@ -210,3 +210,58 @@ def acquisition(ctx, out, model_file, size, blur, noise, seed, overwrite):
     if not ctx.obj["quiet"]:
         click.echo(f"{out}: FRONT and SIDE views with labels; truth in "
                    f"{out / 'ground_truth' / 'model.json'}")
+
+
+@synth.command("head", context_settings={"max_content_width": 100})
+@click.argument("out", type=click.Path(path_type=Path, file_okay=False))
+@click.option("--frames", type=click.IntRange(min=2), default=91, show_default=True,
+              help="Frames of the turn.")
+@click.option("--yaw-start", type=float, default=-90.0, show_default=True, metavar="DEG",
+              help="Head turn at the first frame (0: frontal, ±90: profiles).")
+@click.option("--yaw-end", type=float, default=90.0, show_default=True, metavar="DEG",
+              help="Head turn at the last frame.")
+@click.option("--noise", "noise_px", type=click.FloatRange(min=0), default=0.0,
+              show_default=True, metavar="PX",
+              help="Δn: uniform noise in [-Δn, Δn] pixels on every track coordinate.")
+@click.option("--outline-noise", "outline_noise_px", type=click.FloatRange(min=0), default=0.0,
+              show_default=True, metavar="PX", help="The same on the outline points.")
+@click.option("--focal", "focal_px", type=click.FloatRange(min=0, min_open=True),
+              default=1700.0, show_default=True, metavar="F", help="Focal length, pixels.")
+@click.option("--size", default="760x484", show_default=True, callback=_size,
+              help="Image size WIDTHxHEIGHT.")
+@click.option("--distance", "distance_mm", type=click.FloatRange(min=0, min_open=True),
+              default=1300.0, show_default=True, metavar="MM",
+              help="Depth of the head centre at the start.")
+@click.option("--max-view-angle", "max_view_angle_deg", type=click.FloatRange(0, 90, min_open=True),
+              default=80.0, show_default=True, metavar="DEG",
+              help="A feature is tracked while its surface normal is within this angle of "
+                   "the direction to the camera.")
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
+              help="Random seed of the noise.")
+@click.option("--overwrite", is_flag=True, help="Replace OUT if it is a synthetic head folder.")
+@click.pass_context
+def head(ctx, out, frames, yaw_start, yaw_end, noise_px, outline_noise_px, focal_px, size,
+         distance_mm, max_view_angle_deg, seed, overwrite):
+    """Write a synthetic head sequence into OUT (chapter 5): a head turning
+    from one profile to the other in front of one camera, with tracks.csv
+    (eye and mouth corners, nostrils, skin marks, each tracked while it faces
+    the camera), outlines.csv (the head's outline per frame),
+    calibration.toml, frontal.png with frontal_landmarks.csv, and the true
+    structure and motion in OUT/ground_truth/ (docs/head_ekf.md).
+    """
+    from hiatrack.actions.head_ekf import write_head_sequence
+    from hiatrack.synth.head import HeadSequenceSpec
+
+    spec = HeadSequenceSpec(size=size, focal_px=focal_px, frames=frames,
+                            yaw_start_deg=yaw_start, yaw_end_deg=yaw_end,
+                            distance_mm=distance_mm, noise_px=noise_px,
+                            outline_noise_px=outline_noise_px,
+                            max_view_angle_deg=max_view_angle_deg)
+    path = write_head_sequence(out, spec, seed=seed, overwrite=overwrite,
+                               command=ctx.obj["command"])
+    if not ctx.obj["quiet"]:
+        from hiatrack.io.head_h5 import read_head_truth
+
+        truth = read_head_truth(path / "ground_truth" / "truth.h5")
+        click.echo(f"{out}: {frames} frames, {len(truth.feature_ids)} features, frontal view "
+                   f"at frame {truth.attrs['frontal_frame']}; truth in {out / 'ground_truth'}")

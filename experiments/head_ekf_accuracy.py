@@ -1,0 +1,260 @@
+"""Head EKF accuracy on the synthetic head sequence (``make experiments``;
+issue 9).
+
+The synthetic sequence (``hiatrack synth head`` defaults: 760 x 484, f =
+1700 px, the head turning from one profile to the other over 91 frames with
+some nodding, tilting and drift, 24 features tracked while they face the
+camera). As in §5.4 the filter starts at the frontal view (frame 45) and
+runs to the profile; the fixed feature is an eye corner (``l_eye_outer``,
+the one that stays visible to the profile) with its true depth, the two
+features close to the ears start at 1300 mm, all others at 1250 mm
+(the dissertation's 130 / 125 cm), the rotation centre at 1300 mm.
+
+Two motion models, each with its settings of ``hiatrack head-ekf``:
+
+* ``identity``: §5.2's identity-plus-noise dynamics (the default,
+  ``--motion identity``: ``--sigma-rotation 2 --sigma-translation 2``);
+* ``velocity``: constant velocity (``--motion velocity``:
+  ``--sigma-rotation 0.5 --sigma-translation 0.5``, velocity noise 0.1 deg
+  and 0.2 mm per frame, initial velocity std 0.3 deg and 1 mm per frame).
+
+Both: ``--sigma-px 2 --iterations 3``, rigid structure. Prints per noise
+level Δn, model and seed (every seed, none left out):
+
+* the convergence frame: frames after the start from which on every
+  feature's depth (``α + 1/β``) stays within 2 % of the truth (features
+  measured in at least 5 frames), and the largest relative α error at the
+  end (α of eq. 5.2, whose origin lies 1/β = 1700 mm from the camera);
+* the largest residual as a fraction of the image extent (max(W, H));
+* the rotation error per frame (max and RMS over the sequence, degrees) and
+  the error of the head centre's position (max, % of its depth);
+* the final structure error of the EKF and of a batch bundle adjustment
+  (``scipy.optimize.least_squares``, from the EKF's estimate) of the same
+  tracks, RMS over the features in 3-D and in depth, and their ratio
+  ("n/a": the bundle adjustment is exact on noise-free tracks);
+* the attachment points (§5.3): the generic head warped to the frontal
+  landmarks, animated with the EKF's motion, matched to the outlines
+  (noise Δn on the outlines too); their distance to the true head surface
+  (median and 90th percentile, mm);
+* the status message (a divergence or a wrong-solution lock is a status).
+
+Then the acceptance lines of issue 9 for each model; the exit status is
+that of the default model (``identity``), the other's lines are printed as
+"(extra)". Noise-free tracks are the same for every seed: Δn = 0 runs seed
+0 only.
+
+Usage: python experiments/head_ekf_accuracy.py [--seeds N] [--noise 0,3]
+           [--focal F] [--models identity,velocity] [--no-attach]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+
+#: ``hiatrack head-ekf`` settings of each motion model (the CLI defaults).
+MODELS = {
+    "identity": dict(motion_model="identity", sigma_px=2.0, sigma_rotation_deg=2.0,
+                     sigma_translation_mm=2.0, iterations=3),
+    "velocity": dict(motion_model="velocity", sigma_px=2.0, sigma_rotation_deg=0.5,
+                     sigma_translation_mm=0.5, sigma_angular_velocity_deg=0.1,
+                     sigma_velocity_mm=0.2, angular_velocity_std_deg=0.3,
+                     velocity_std_mm=1.0, iterations=3),
+}
+#: The model whose acceptance lines set the exit status (the CLI default).
+DEFAULT_MODEL = "identity"
+FIXED = "l_eye_outer"
+EAR_FEATURES = ("mark_ear_r", "mark_ear_l")
+BA_EXACT_MM = 0.05
+
+
+def attachment_accuracy(seq, start, res):
+    """Median and 90th percentile distance (mm) of the attachment points
+    to the true head surface."""
+    from scipy.spatial import cKDTree
+
+    from hiatrack.head.attach import attachment_points
+    from hiatrack.head.shape import HeadMesh, generic_head_mesh, head_mesh
+    from hiatrack.head.warp import warp_to_frontal
+
+    spec = seq.spec
+    R_est, t_est = res.rotation_matrices(), res.translation
+    ok = np.all(np.isfinite(t_est), axis=1)
+    warped = warp_to_frontal(generic_head_mesh(), seq.frontal_landmarks(), spec.focal_px,
+                             spec.principal_point, spec.distance_mm).mesh
+    # the warped model is in the camera frame of the frontal (= first) frame
+    head = HeadMesh((warped.vertices - t_est[0]) @ R_est[0], warped.faces, warped.landmarks)
+    outlines = list(seq.outlines[start:])
+    att = attachment_points(head, R_est[ok], t_est[ok],
+                            [o for o, k in zip(outlines, ok) if k], spec.focal_px,
+                            spec.principal_point)
+    if not len(att.points_head):
+        return float("nan"), float("nan")
+    x_cam0 = att.points_head @ R_est[0].T + t_est[0]
+    x_true = (x_cam0 - seq.translation[start]) @ seq.rotation[start]
+    dense = head_mesh(spec.shape, 240, 360).vertices
+    d, _ = cKDTree(dense).query(x_true)
+    return float(np.median(d)), float(np.percentile(d, 90))
+
+
+def evaluate(seq, start, settings, attach=True):
+    from hiatrack.geometry import rotation_angle_deg
+    from hiatrack.sfm.bundle import bundle_adjust
+    from hiatrack.sfm.ekf import EkfConfig, run_filter
+
+    spec = seq.spec
+    pp = spec.principal_point
+    uv = seq.uv[start:]
+    depth_true = seq.depth()[start]
+    names = list(seq.feature_names)
+    fixed = names.index(FIXED)
+    cfg = EkfConfig(focal_px=spec.focal_px, fixed_feature=fixed,
+                    fixed_depth_mm=float(depth_true[fixed]), init_depth_mm=1250.0,
+                    feature_depths_mm=tuple((names.index(n), 1300.0) for n in EAR_FEATURES),
+                    centre_depth_mm=1300.0, **settings)
+    res = run_filter(uv - pp, np.arange(start, seq.n_frames), cfg)
+    n_seen = np.sum(np.all(np.isfinite(uv), axis=2), axis=0)
+    judged = (res.anchor_frame == 0) & (n_seen >= 5)
+    ok = np.isfinite(res.beta)
+    rel = np.abs(res.depth[:, judged] - depth_true[judged]) / depth_true[judged]
+    inside = np.all(rel < 0.02, axis=1) & ok
+    bad = np.flatnonzero(~inside)
+    conv = 0 if not len(bad) else int(bad[-1] + 1)
+    last = int(np.flatnonzero(ok)[-1])
+    alpha_true = depth_true - 1.0 / res.beta[last]
+    alpha_rel = np.max(np.abs(res.alpha[last, judged] - alpha_true[judged])
+                       / np.abs(alpha_true[judged]))
+    extent = float(max(spec.size))
+    resid = np.nanmax(res.residual_px[1:]) / extent
+    R_true = seq.rotation[start:] @ seq.rotation[start].T
+    R_est = res.rotation_matrices()
+    rot = rotation_angle_deg(R_true, R_est)
+    rot = np.where(ok, rot, 180.0)  # a diverged frame counts as lost
+    c0 = seq.translation[start]
+    c_est = np.einsum("tij,j->ti", R_est, c0 - res.centre_camera) + res.translation
+    c_true = seq.translation[start:]
+    trans = np.linalg.norm(c_est - c_true, axis=1) / c_true[:, 2]
+    trans = np.where(ok, trans, np.inf)
+    P_true = seq.points_head @ seq.rotation[start].T + seq.translation[start]
+    P_ekf = res.points_head + res.centre_camera
+    out = dict(conv=conv, alpha_rel=alpha_rel, resid=resid, rot_max=float(rot.max()),
+               rot_rms=float(np.sqrt(np.mean(rot ** 2))), trans_max=float(trans.max()),
+               status=res.message, diverged=res.diverged)
+    if res.diverged:
+        out.update(ekf3d=np.nan, ba3d=np.nan, ekfz=np.nan, baz=np.nan,
+                   att_med=np.nan, att_p90=np.nan)
+        return out
+    t_first = res.translation - np.einsum("tij,j->ti", R_est, res.centre_camera)
+    ba = bundle_adjust(uv, spec.focal_px, pp, fixed, R_est, t_first, P_ekf)
+    use = judged & np.all(np.isfinite(ba.points), axis=1)
+
+    def rms(P, depth_only=False):
+        d = (P - P_true)[use]
+        return float(np.sqrt(np.mean(d[:, 2] ** 2 if depth_only else np.sum(d ** 2, axis=1))))
+
+    out.update(ekf3d=rms(P_ekf), ba3d=rms(ba.points), ekfz=rms(P_ekf, True),
+               baz=rms(ba.points, True))
+    out["att_med"], out["att_p90"] = attachment_accuracy(seq, start, res) if attach \
+        else (np.nan, np.nan)
+    return out
+
+
+def _ratio(a, b):
+    if not np.isfinite(a) or not np.isfinite(b):
+        return "    -"
+    return "  n/a" if b < BA_EXACT_MM else f"{a / b:5.2f}"
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=4, help="noise seeds 0..N-1 (all printed)")
+    ap.add_argument("--noise", default="0,3", help="Δn values, pixels")
+    ap.add_argument("--focal", type=float, default=1700.0, help="focal length, pixels")
+    ap.add_argument("--models", default="identity,velocity",
+                    help=f"motion models ({', '.join(MODELS)})")
+    ap.add_argument("--no-attach", action="store_true", help="skip the attachment points")
+    args = ap.parse_args(argv)
+    sys.path.insert(0, str(ROOT))
+    from hiatrack.synth.head import HeadSequenceSpec, synthesize_head_sequence
+
+    models = [m.strip() for m in args.models.split(",")]
+    unknown = [m for m in models if m not in MODELS]
+    if unknown:
+        ap.error(f"unknown model(s) {unknown}")
+    spec0 = HeadSequenceSpec(focal_px=args.focal, frames=91)
+    print(f"synthetic head, {spec0.size[0]}x{spec0.size[1]}, f {spec0.focal_px:g} px, "
+          f"{spec0.frames} frames, yaw {spec0.yaw_start_deg:g}..{spec0.yaw_end_deg:g} deg, "
+          f"start at the frontal frame, fixed feature {FIXED}, seeds 0..{args.seeds - 1}")
+    print(f"{'Δn':>3} {'model':>8} {'seed':>4} {'conv':>4} {'α err%':>6} {'resid%':>6} "
+          f"{'rot max':>7} {'rot rms':>7} {'t max%':>6} {'EKF 3D':>6} {'BA 3D':>6} "
+          f"{'ratio':>5} {'EKF z':>6} {'BA z':>6} {'ratio':>5} {'att med':>7} {'att p90':>7}"
+          f"  status")
+    rows = {}
+    for dn in (float(v) for v in args.noise.split(",")):
+        seqs = [synthesize_head_sequence(
+            dataclasses.replace(spec0, noise_px=dn, outline_noise_px=dn),
+            np.random.default_rng(seed), outlines=not args.no_attach)
+            for seed in range(args.seeds if dn > 0 else 1)]
+        for model in models:
+            rows[dn, model] = []
+            for seed, seq in enumerate(seqs):
+                r = evaluate(seq, seq.frontal_frame, MODELS[model], not args.no_attach)
+                rows[dn, model].append(r)
+                print(f"{dn:3g} {model:>8} {seed:4d} {r['conv']:4d} "
+                      f"{100 * r['alpha_rel']:6.2f} {100 * r['resid']:6.3f} "
+                      f"{r['rot_max']:7.2f} {r['rot_rms']:7.2f} {100 * r['trans_max']:6.2f} "
+                      f"{r['ekf3d']:6.2f} {r['ba3d']:6.2f} {_ratio(r['ekf3d'], r['ba3d'])} "
+                      f"{r['ekfz']:6.2f} {r['baz']:6.2f} {_ratio(r['ekfz'], r['baz'])} "
+                      f"{r['att_med']:7.2f} {r['att_p90']:7.2f}  {r['status']}", flush=True)
+    print()
+    ok = True
+
+    def verdict(name, value, limit, fmt, unit="", judged=True):
+        nonlocal ok
+        passed = value < limit
+        judged = judged and model == DEFAULT_MODEL
+        ok &= passed or not judged
+        print(f"{'acceptance' if judged else '  (extra)'} {name}: {value:{fmt}}{unit} "
+              f"(< {limit:g}{unit}): {'PASS' if passed else 'FAIL'}")
+
+    for model in models:
+        print(f"motion model {model}:")
+        r0 = rows.get((0.0, model))
+        if r0:
+            verdict("Δn=0 convergence frame (every depth within 2 %), worst seed",
+                    max(r["conv"] for r in r0), 15.5, "d")
+            verdict("Δn=0 residual, % of the image extent, worst seed",
+                    max(100 * r["resid"] for r in r0), 0.4, ".3f", " %")
+        r3 = rows.get((3.0, model))
+        if r3:
+            verdict("Δn=3 rotation error, every frame (max over the sequence), worst seed",
+                    max(r["rot_max"] for r in r3), 3.0, ".2f", " deg")
+            verdict("Δn=3 rotation error, RMS over the sequence, worst seed",
+                    max(r["rot_rms"] for r in r3), 3.0, ".2f", " deg", judged=False)
+            verdict("Δn=3 head-centre translation error, % of depth, worst seed",
+                    max(100 * r["trans_max"] for r in r3), 2.0, ".2f", " %")
+            ratios = [r["ekf3d"] / r["ba3d"] for r in r3]
+            verdict("Δn=3 EKF / bundle adjustment final 3-D structure error, worst seed",
+                    float(np.max(ratios)), 1.5, ".2f", "x")
+            verdict("Δn=3 the same, mean over seeds", float(np.mean(ratios)), 1.5, ".2f",
+                    "x", judged=False)
+            verdict("Δn=3 the same in depth only, worst seed",
+                    float(np.max([r["ekfz"] / r["baz"] for r in r3])), 1.5, ".2f", "x",
+                    judged=False)
+        for dn in (0.0, 3.0):
+            rr = rows.get((dn, model))
+            if rr and not args.no_attach:
+                print(f"  (extra) Δn={dn:g} attachment points to the true surface: median "
+                      f"{np.nanmax([r['att_med'] for r in rr]):.2f} mm, 90th percentile "
+                      f"{np.nanmax([r['att_p90'] for r in rr]):.2f} mm (worst seed)")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,158 @@
+"""tracks.csv / outlines.csv / landmarks.csv and ekf.h5 round trips and
+errors; `hiatrack synth head`, `hiatrack head-ekf` (filter, warp, attach)
+on the command line."""
+
+from __future__ import annotations
+
+import h5py
+import numpy as np
+import pytest
+
+from cli.main import main
+from hiatrack.errors import HiatrackError
+from hiatrack.io.ekf_h5 import read_ekf
+from hiatrack.io.head_h5 import read_head_model, read_head_truth
+from hiatrack.io.tracks_csv import (
+    read_landmarks_csv,
+    read_outlines_csv,
+    read_tracks_csv,
+    write_outlines_csv,
+    write_tracks_csv,
+)
+
+
+def test_tracks_round_trip_and_missing(tmp_path):
+    uv = np.arange(3 * 4 * 2, dtype=float).reshape(3, 4, 2) + 0.25
+    uv[1, 2] = np.nan
+    ids = ["2", "10", "a", "b"]
+    write_tracks_csv(tmp_path / "t.csv", [5, 6, 7], ids, uv)
+    tr = read_tracks_csv(tmp_path / "t.csv")
+    assert tr.feature_ids == ("2", "10", "a", "b") and list(tr.frames) == [5, 6, 7]
+    np.testing.assert_allclose(tr.uv, uv, equal_nan=True)
+    assert tr.select_frames(6, None).frames.tolist() == [6, 7]
+    with pytest.raises(HiatrackError, match="no feature 'zz'"):
+        tr.index_of("zz")
+
+
+@pytest.mark.parametrize("text, message", [
+    ("frame,u,v\n0,1,2\n", "header must start with frame,feature,u,v"),
+    ("frame,feature,u,v\n0,a,1,x\n", "line 2: v 'x' is not a number"),
+    ("frame,feature,u,v\n0,a,1,2\n0,a,3,4\n", "line 3: feature 'a' appears twice"),
+    ("frame,feature,u,v\n", "no tracks"),
+    ("frame,feature,u,v\n1.5,a,1,2\n", "frame '1.5' is not an integer"),
+])
+def test_tracks_errors(tmp_path, text, message):
+    p = tmp_path / "t.csv"
+    p.write_text(text)
+    with pytest.raises(HiatrackError, match=message):
+        read_tracks_csv(p)
+    with pytest.raises(HiatrackError, match="not found"):
+        read_tracks_csv(tmp_path / "none.csv")
+
+
+def test_outlines_round_trip(tmp_path):
+    o = {3: np.array([[1.0, 2.0], [3.0, 4.5]]), 4: np.array([[5.0, 6.0]])}
+    write_outlines_csv(tmp_path / "o.csv", o)
+    back = read_outlines_csv(tmp_path / "o.csv")
+    assert sorted(back) == [3, 4]
+    np.testing.assert_allclose(back[3], o[3])
+
+
+@pytest.fixture(scope="module")
+def synthetic(tmp_path_factory):
+    out = tmp_path_factory.mktemp("head") / "seq"
+    rc = main(["-q", "synth", "head", str(out), "--frames", "21", "--yaw-start", "-30",
+               "--yaw-end", "30", "--noise", "1"])
+    assert rc == 0
+    return out
+
+
+def test_synth_head_layout(synthetic):
+    for name in ("tracks.csv", "outlines.csv", "calibration.toml", "frontal.png",
+                 "frontal_landmarks.csv", "ground_truth/truth.h5", "ground_truth/head.ply",
+                 "ground_truth/features.csv"):
+        assert (synthetic / name).is_file(), name
+    truth = read_head_truth(synthetic / "ground_truth" / "truth.h5")
+    tr = read_tracks_csv(synthetic / "tracks.csv")
+    assert tr.uv.shape == (21, len(truth.feature_ids), 2)
+    vis = np.all(np.isfinite(tr.uv), axis=2)
+    np.testing.assert_array_equal(vis, truth.visible)
+    err = np.abs(tr.uv[vis] - truth.uv_true[vis])
+    assert err.max() <= 1.0 + 1e-3 and err.max() > 0.5  # uniform ±1 px noise
+    assert truth.attrs["frontal_frame"] == 10
+    assert set(read_landmarks_csv(synthetic / "frontal_landmarks.csv")) >= {"chin", "top"}
+    assert len(read_outlines_csv(synthetic / "outlines.csv")) == 21
+    assert main(["-q", "synth", "head", str(synthetic)]) == 2  # exists
+
+
+def test_head_ekf_pipeline(synthetic, tmp_path, capsys):
+    truth = read_head_truth(synthetic / "ground_truth" / "truth.h5")
+    from hiatrack.geometry import quaternion_to_matrix
+
+    depth0 = (quaternion_to_matrix(truth.rotation[0]) @ truth.points_head[0]
+              + truth.translation[0])[2]
+    out = tmp_path / "ekf.h5"
+    rc = main(["head-ekf", str(synthetic / "tracks.csv"), "--calibration",
+               str(synthetic / "calibration.toml"), "--fix-feature", "0", "--depth",
+               f"{depth0:.3f}", "--init-depth", "1250", "--centre-depth", "1300", "-o",
+               str(out), "--plot", str(tmp_path / "plots")])
+    assert rc == 0
+    printed = capsys.readouterr().out
+    assert "21 frames, 24 features filtered" in printed
+    with h5py.File(out, "r") as h5:
+        assert h5.attrs["format"] == "hiatrack-head-ekf"
+        for name, shape in (("frames", (21,)), ("translation", (21, 3)), ("rotation", (21, 4)),
+                            ("beta", (21,)), ("alpha", (21, 24)), ("feature_ids", (24,)),
+                            ("residual_px", (21, 24)), ("state_std", (21, 31))):
+            assert h5[name].shape == shape, name
+        assert h5.attrs["command"].startswith("hiatrack head-ekf")
+    ekf = read_ekf(out)
+    np.testing.assert_allclose(np.linalg.norm(ekf.rotation, axis=1), 1.0)
+    assert ekf.translation[0, 2] == pytest.approx(1300.0, abs=60)
+    assert sorted(p.name for p in (tmp_path / "plots").iterdir()) == [
+        "residuals.png", "rotation.png", "structure.png", "translation.png"]
+    # warp at the frontal frame (frame 10) and attach with an EKF started there
+    ekf2 = tmp_path / "ekf_frontal.h5"
+    assert main(["-q", "head-ekf", str(synthetic / "tracks.csv"), "--focal", "1700", "--size",
+                 "760", "484", "--fix-feature", "0", "--depth", "1243", "--frames", "10:",
+                 "-o", str(ekf2)]) == 0
+    model = tmp_path / "model.h5"
+    assert main(["head-ekf", "warp", str(synthetic / "frontal_landmarks.csv"), "--calibration",
+                 str(synthetic / "calibration.toml"), "--depth", "1300", "--image",
+                 str(synthetic / "frontal.png"), "--frame", "10", "-o", str(model),
+                 "--mesh", str(tmp_path / "warped.ply")]) == 0
+    m = read_head_model(model)
+    assert m.vertex_colors is not None and m.attrs["frame"] == 10
+    assert main(["head-ekf", "attach", str(ekf2), str(synthetic / "outlines.csv"), str(model),
+                 "-o", str(tmp_path / "att.ply"), "--mesh", str(tmp_path / "att_mesh.ply")]) == 0
+    assert (tmp_path / "att.ply").stat().st_size > 0
+    assert (tmp_path / "att_mesh.ply").stat().st_size > 0
+
+
+def test_head_ekf_errors_and_help(synthetic, tmp_path, capsys):
+    base = ["head-ekf", str(synthetic / "tracks.csv"), "--focal", "1700", "--size", "760",
+            "484", "--depth", "1240", "-o", str(tmp_path / "x.h5")]
+    assert main([*base, "--fix-feature", "99"]) == 2
+    assert "no feature '99'" in capsys.readouterr().err
+    assert main(["head-ekf", str(synthetic / "tracks.csv"), "--fix-feature", "0", "--depth",
+                 "1240", "-o", str(tmp_path / "x.h5")]) == 2
+    assert "--calibration, or --focal and --size" in capsys.readouterr().err
+    assert main(["head-ekf", "attach", str(tmp_path / "none.h5"), "a.csv", "b.h5", "-o",
+                 str(tmp_path / "p.ply")]) == 2
+    assert main(["head-ekf", "--help"]) == 0
+    text = capsys.readouterr().out
+    assert "warp" in text and "attach" in text and "--fix-feature" in text
+
+
+def test_head_ekf_velocity_model_writes_velocities(synthetic, tmp_path):
+    out = tmp_path / "ekf_v.h5"
+    assert main(["-q", "head-ekf", str(synthetic / "tracks.csv"), "--focal", "1700", "--size",
+                 "760", "484", "--fix-feature", "0", "--depth", "1240", "--motion", "velocity",
+                 "-o", str(out)]) == 0
+    ekf = read_ekf(out)
+    assert ekf.velocity.shape == (21, 6) and np.all(np.isfinite(ekf.velocity[1:]))
+    assert ekf.velocity_std.shape == (21, 6) and ekf.state_std.shape == (21, 31)
+    import json
+
+    cfg = json.loads(ekf.attrs["config"])
+    assert cfg["motion_model"] == "velocity" and cfg["sigma_rotation_deg"] == 0.5
