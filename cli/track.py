@@ -43,9 +43,11 @@ def _frames(ctx, param, value):
 @click.option("--init-pose", default=None,
               help="First-frame poses instead of the bootstrap: a track file (its first row), or "
                    "per person 22 numbers or name=value pairs, people separated by ';'.")
-@click.option("--prediction", type=click.Choice(["constant", "acceleration"]), default=None,
-              help="Prediction of the next pose: the current estimate, or a second-degree "
-                   "polynomial over the last states [default: the config's, constant].")
+@click.option("--prediction", type=click.Choice(["constant", "velocity", "acceleration"]),
+              default=None,
+              help="Prediction of the next pose: the current estimate, or a first- (velocity) or "
+                   "second-degree (acceleration) polynomial over the last states, joint "
+                   "rotations extrapolated as rotations [default: the config's, constant].")
 @click.option("--frames", callback=_frames, default=None, metavar="A:B",
               help="Track frames A .. B-1 only.")
 @click.option("--resume", is_flag=True,

@@ -1,15 +1,15 @@
 """Tracking accuracy on the bundled synthetic recordings (issue 5's figures).
 
 Runs ``hiatrack track`` (the action, default configuration: ±15°/5°,
-±10 cm/5 cm, 200/500/400 evaluations) over each recording and compares the
-tracked joints with the ground truth: mean per-joint position error (MPJPE,
-15 joints, mm) over frames, the worst frame, and the frames lost or
-re-initialized. Single-person recordings start from the bootstrap; the
-two-person ``handshake`` starts from its true first poses (the bootstrap
-handles one person not overlapping others).
+±10 cm/5 cm, 200/500/400 evaluations over two coarse-to-fine passes) over
+each recording and compares the tracked joints with the ground truth: mean
+per-joint position error (MPJPE, 15 joints, mm) over frames, the worst
+frame, and the frames lost or re-initialized. Every recording starts from
+the bootstrap (several people: found on the floor, the foreground split
+between them, each bootstrapped in turn).
 
 Usage: python experiments/tracking_on_recordings.py [RECORDING ...] [--frames A:B]
-           [--out DIR] [--from-truth]
+           [--out DIR] [--from-truth] [--prediction MODE] [--config FILE]
 ``--from-truth`` starts every recording from its true first poses (the
 tracking alone, without the bootstrap).
 Writes DIR/<recording>/track.h5 and overlay.mp4 (default out/tracking).
@@ -37,7 +37,17 @@ def main(argv=None) -> int:
     ap.add_argument("--no-video", action="store_true")
     ap.add_argument("--from-truth", action="store_true",
                     help="start from the true first poses, not the bootstrap")
+    ap.add_argument("--prediction", choices=["constant", "velocity", "acceleration"],
+                    default=None, help="instead of the default configuration's (constant)")
+    ap.add_argument("--config", type=Path, default=None, help="a tracker config (TOML)")
     args = ap.parse_args(argv)
+    import dataclasses
+
+    from hiatrack.actions.track import load_config
+
+    config = load_config(args.config)
+    if args.prediction:
+        config = dataclasses.replace(config, prediction=args.prediction)
     from hiatrack.actions.track import run_track
     from hiatrack.io.track_h5 import read_track
 
@@ -49,9 +59,9 @@ def main(argv=None) -> int:
         truth = read_track(rec / "ground_truth" / "track.h5")
         people = truth.n_humans
         out = args.out / name
-        init = truth.poses[:, 0] if people > 1 or args.from_truth else None
+        init = truth.poses[:, 0] if args.from_truth else None
         summary = run_track(rec, rec / "ground_truth" / "model.json", out / "track.h5",
-                            n_people=people, init_pose=init, frames=frames,
+                            n_people=people, init_pose=init, frames=frames, config=config,
                             video=None if args.no_video else out / "overlay.mp4",
                             progress=False)
         tr = read_track(out / "track.h5")

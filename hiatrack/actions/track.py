@@ -258,11 +258,12 @@ def run_track(recording, model_path, out, *, calibration=None, config=None, n_pe
                 if first:
                     if init_pose is not None:
                         predicted = init_pose
+                    elif n_people > 1:
+                        predicted, boot_eval, how = tracker.bootstrap_people(images, bgs)
+                        if predicted is None:
+                            raise HiatrackError(f"frame {t}: cannot start from the images "
+                                                f"({how}); give --init-pose")
                     else:
-                        if n_people > 1:
-                            raise HiatrackError("the bootstrap handles one person; give the "
-                                                "first poses of several people with "
-                                                "--init-pose")
                         pose, n, how = tracker.bootstrap(images, bgs, np.zeros((1, 22)), 0)
                         if pose is None:
                             raise HiatrackError(f"frame {t}: no person found to start from "

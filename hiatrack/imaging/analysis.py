@@ -187,7 +187,6 @@ def analyze_view(image, background, config: AnalysisConfig = AnalysisConfig(), *
         :func:`~hiatrack.imaging.assign.unit_distance_maps` of ``predicted``
         if already computed.
     """
-    from hiatrack.imaging.assign import assign_edges, filter_segments, unit_distance_maps
     from hiatrack.imaging.edges import detect_edges, link_edges, split_constant_curvature
     from hiatrack.imaging.foreground import subtract_background
 
@@ -212,14 +211,45 @@ def analyze_view(image, background, config: AnalysisConfig = AnalysisConfig(), *
         raise HiatrackError(f"camera {camera!r}: the predicted view is "
                             f"{predicted.labels.shape[1]}x{predicted.labels.shape[0]}, the image "
                             f"{image.shape[1]}x{image.shape[0]}")
+    plain = ViewAnalysis(camera, edges, fg, fg_edges, fg_edges,
+                         np.zeros((len(fg_edges.points), 0), bool), 0)
+    return reassign(plain, predicted, config, unit_maps=unit_maps)
+
+
+def reassign(analysis: ViewAnalysis, predicted, config: AnalysisConfig = AnalysisConfig(), *,
+             unit_maps=None) -> ViewAnalysis:
+    """Steps 4–5 of the analysis (model-guided filtering and edge
+    assignment) redone for another prediction, on the edges and foreground
+    already found.
+
+    Parameters
+    ----------
+    analysis : ViewAnalysis
+        Of the same frame and camera (with or without a prediction).
+    predicted : SynthView
+    config : AnalysisConfig
+    unit_maps : (K, 5, H, W) float32, optional, keyword-only
+
+    Returns
+    -------
+    ViewAnalysis
+    """
+    from hiatrack.imaging.assign import assign_edges, filter_segments, unit_distance_maps
+
+    if predicted.labels.shape != analysis.foreground.mask.shape:
+        raise HiatrackError(f"camera {analysis.camera!r}: the predicted view is "
+                            f"{predicted.labels.shape[1]}x{predicted.labels.shape[0]}, the image "
+                            f"{analysis.foreground.mask.shape[1]}x"
+                            f"{analysis.foreground.mask.shape[0]}")
     if unit_maps is None:
         unit_maps = unit_distance_maps(predicted, metric=config.metric)
     flat_maps = unit_maps.reshape((-1,) + unit_maps.shape[2:])
     model_map = flat_maps.min(axis=0)
-    kept = filter_segments(fg_edges, model_map, config.filter_threshold_px)
+    kept = filter_segments(analysis.foreground_edges, model_map, config.filter_threshold_px)
     membership = assign_edges(kept.points, flat_maps, ratio=config.assignment_ratio,
                               max_distance=config.assignment_max_px)
-    return ViewAnalysis(camera, edges, fg, fg_edges, kept, membership, unit_maps.shape[0])
+    return dataclasses.replace(analysis, kept=kept, membership=membership,
+                               n_people=unit_maps.shape[0])
 
 
 def scene_edges(analyses, *, metric: str = "euclidean"):

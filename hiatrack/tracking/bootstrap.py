@@ -18,14 +18,19 @@ background:
 5. the torso twist by a scan over the full circle (every 15 degrees) scored
    on the torso and arm edges with the limbs at rest. The torso's outline
    hardly changes under a quarter turn when the cameras stand in the
-   corners of a room (as in §3.7), so the best direction and its three
-   quarter turns are all kept as candidates;
+   corners of a room (as in §3.7), and the scan's best is often 45 degrees
+   off, so the best direction and its turns by every 45 degrees are all
+   kept as candidates;
 6. the limbs by a coarse grid over each limb's 4 angles within the joint
    limits (each limb scored on its own edges, all grid poses of a limb in
-   one batch), for every facing candidate; the candidate whose limbs fit
-   best wins.
+   one batch), for every facing candidate.
 
-The tracker then refines the result with its ordinary decomposed search.
+The tracker (:meth:`~hiatrack.tracking.tracker.Tracker.bootstrap`) ranks the
+candidates by their whole-body score and refines the best two by its
+decomposed search: front and back fit about equally well until elbows and
+knees are bent. With several people, :func:`locate_people` finds them on
+the floor and :func:`split_foreground` gives each its share of every view's
+foreground first.
 """
 
 from __future__ import annotations
@@ -41,12 +46,15 @@ from hiatrack.imaging.score import score_changed
 #: Coarse grids of the limb search: values per parameter (degrees).
 ARM_GRID = {"shoulder_elevation": (0, 30, 60, 90, 120, 150, 180),
             "shoulder_abduction": (-45, 0, 45, 90, 135, 180),
-            "shoulder_twist": (-90, -45, 0, 45, 90),
+            "shoulder_twist": (-90, 0, 90),
             "elbow_flexion": (0, 45, 90, 135)}
 LEG_GRID = {"hip_elevation": (0, 15, 30, 45, 60, 90),
             "hip_abduction": (-30, -15, 0, 15, 30, 90, 180),
             "hip_twist": (0,),
             "knee_flexion": (0, 30, 60, 90)}
+
+#: Facing candidates: the twist scan's best turned by these (degrees).
+FACING_TURNS = (0.0, 45.0, 90.0, 135.0, 180.0, 225.0, 270.0, 315.0)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -62,12 +70,16 @@ class Bootstrap:
     views : tuple of (int, int)
         The two cameras used.
     evaluations : int
+    candidates : tuple of (22,) float64
+        Every facing candidate with its limbs fitted, best limb fit first
+        (``pose`` is the first).
     """
 
     pose: np.ndarray | None
     status: str
     views: tuple = ()
     evaluations: int = 0
+    candidates: tuple = ()
 
 
 def head_top_height(model) -> float:
@@ -99,7 +111,8 @@ def _limb_grid(side: str, unit: str, limits) -> np.ndarray:
 
 
 def bootstrap_person(analyses, cameras, model, synth, scene, *, person: int = 0, poses=None,
-                     limits=None, chamfer=None, rng=None, scene_for=None) -> Bootstrap:
+                     limits=None, chamfer=None, rng=None, scene_for=None,
+                     turns=FACING_TURNS) -> Bootstrap:
     """A first pose of one person (see the module docstring).
 
     Parameters
@@ -158,7 +171,7 @@ def bootstrap_person(analyses, cameras, model, synth, scene, *, person: int = 0,
     best = twists[int(np.argmin(twist_scores))]
     candidates = []
     twist_scene = scene
-    for turn in (0.0, 90.0, 180.0, 270.0):
+    for turn in turns:
         twist = (best + turn + 180.0) % 360.0 - 180.0
         cand = pose.copy()
         cand[POSE_INDEX["torso_twist"]] = twist
@@ -183,8 +196,9 @@ def bootstrap_person(analyses, cameras, model, synth, scene, *, person: int = 0,
         import logging
         logging.getLogger(__name__).debug("bootstrap: twist %.0f limbs %.2f", twist, total)
     scene = twist_scene
-    total, best_pose = min(candidates, key=lambda c: c[0])
-    return Bootstrap(best_pose, "ok", used, evaluations)
+    candidates.sort(key=lambda c: c[0])
+    return Bootstrap(candidates[0][1], "ok", used, evaluations,
+                     tuple(c[1] for c in candidates))
 
 
 def torso_axis(analyses, cameras, *, rng=None, min_angle_deg: float = 10.0) -> Bootstrap:
@@ -215,3 +229,146 @@ def torso_axis(analyses, cameras, *, rng=None, min_angle_deg: float = 10.0) -> B
     if best is None:
         return Bootstrap(None, "degenerate")
     return Bootstrap(best[0], "ok", best[1])
+
+
+@dataclasses.dataclass(frozen=True)
+class PeopleOnFloor:
+    """Where people stand, from the views' foreground (:func:`locate_people`).
+
+    Attributes
+    ----------
+    positions : (K, 2) float64, mm
+        Floor positions (x, y), best first.
+    support : (K,) float64
+        Mean share of each person's column points that fall on foreground,
+        over the cameras that see them (1: foreground everywhere).
+    """
+
+    positions: np.ndarray
+    support: np.ndarray
+
+
+def _columns(positions, height_mm: float, radius_mm: float) -> np.ndarray:
+    """(G, S, 3) sample points of upright person-sized columns on the floor."""
+    heights = np.linspace(0.08, 0.92, 10) * height_mm
+    angles = np.linspace(0.0, 2 * np.pi, 4, endpoint=False)
+    ring = np.concatenate([[[0.0, 0.0]], radius_mm * np.stack([np.cos(angles),
+                                                               np.sin(angles)], 1)])
+    offsets = np.array([[dx, dy, z] for z in heights for dx, dy in ring])  # (S, 3)
+    pos = np.asarray(positions, np.float64)
+    return np.concatenate([pos, np.zeros((len(pos), 1))], 1)[:, None, :] + offsets[None]
+
+
+def _support(masks, cameras, points) -> np.ndarray:
+    """(G,) mean over the cameras that see a column of its share of points on
+    foreground (columns seen by fewer than two cameras get 0)."""
+    G, S, _ = points.shape
+    hits = np.zeros(G)
+    seen = np.zeros(G)
+    flat = points.reshape(-1, 3)
+    for mask, cam in zip(masks, cameras):
+        h, w = mask.shape
+        depth = cam.world_to_camera(flat)[:, 2]
+        px = np.rint(cam.project(flat)).astype(np.int64)
+        inside = (depth > 0) & (px[:, 0] >= 0) & (px[:, 0] < w) & (px[:, 1] >= 0) & (px[:, 1] < h)
+        on = np.zeros(len(flat), bool)
+        on[inside] = mask[px[inside, 1], px[inside, 0]]
+        inside = inside.reshape(G, S)
+        visible = inside.mean(axis=1) > 0.8
+        share = on.reshape(G, S).sum(axis=1) / np.maximum(inside.sum(axis=1), 1)
+        hits += np.where(visible, share, 0.0)
+        seen += visible
+    return np.where(seen >= 2, hits / np.maximum(seen, 1), 0.0)
+
+
+def locate_people(masks, cameras, n_people: int, *, height_mm: float = 1700.0,
+                  radius_mm: float = 100.0, cell_mm: float = 100.0, fine_mm: float = 25.0,
+                  separation_mm: float = 450.0) -> PeopleOnFloor:
+    """Floor positions of ``n_people`` upright people from foreground masks.
+
+    Upright person-sized columns (points on the vertical axis and on a ring
+    of ``radius_mm`` around it, from the floor to ``height_mm``) are placed
+    on a floor grid of ``cell_mm`` over the cameras' footprint; a column's
+    support is the share of its points that project onto foreground,
+    averaged over the cameras that see it. The best columns at least
+    ``separation_mm`` apart are the people, each refined on a ``fine_mm``
+    grid around it. The floor is z = 0 of the world (FORMATS.md: a floor
+    frame).
+
+    Parameters
+    ----------
+    masks : sequence of (H, W) bool
+        Foreground per camera.
+    cameras : sequence of Camera
+    n_people : int
+
+    Returns
+    -------
+    PeopleOnFloor
+        Fewer than ``n_people`` rows if fewer columns have any support.
+    """
+    centers = np.array([c.center for c in cameras])
+    lo, hi = centers[:, :2].min(axis=0), centers[:, :2].max(axis=0)
+    if np.any(hi - lo < cell_mm):  # cameras in a line: a square around them
+        mid, half = 0.5 * (lo + hi), 0.5 * max(float(np.max(hi - lo)), 4000.0)
+        lo, hi = mid - half, mid + half
+    xs = np.arange(lo[0], hi[0] + 1e-9, cell_mm)
+    ys = np.arange(lo[1], hi[1] + 1e-9, cell_mm)
+    grid = np.stack(np.meshgrid(xs, ys, indexing="ij"), -1).reshape(-1, 2)
+    support = _support(masks, cameras, _columns(grid, height_mm, radius_mm))
+    order = np.argsort(-support, kind="stable")
+    chosen = []
+    for g in order:
+        if support[g] <= 0 or len(chosen) == n_people:
+            break
+        if all(np.hypot(*(grid[g] - grid[c])) >= separation_mm for c in chosen):
+            chosen.append(g)
+    fine = np.arange(-cell_mm, cell_mm + 1e-9, fine_mm)
+    local = np.stack(np.meshgrid(fine, fine, indexing="ij"), -1).reshape(-1, 2)
+    positions, best = [], []
+    for g in chosen:
+        cand = grid[g] + local
+        s = _support(masks, cameras, _columns(cand, height_mm, radius_mm))
+        top = np.flatnonzero(s >= s.max() - 1e-9)
+        positions.append(cand[top].mean(axis=0))  # the middle of a plateau
+        best.append(float(s.max()))
+    return PeopleOnFloor(np.array(positions).reshape(-1, 2), np.array(best))
+
+
+def split_foreground(masks, cameras, positions, *, height_mm: float = 1700.0) -> list:
+    """Each camera's foreground split between people: a pixel goes to the
+    person whose projected vertical axis (floor to ``height_mm``) is nearest
+    in the image.
+
+    Returns
+    -------
+    list (per person) of list (per camera) of (H, W) bool
+    """
+    out = [[] for _ in positions]
+    for mask, cam in zip(masks, cameras):
+        ys, xs = np.nonzero(mask)
+        pix = np.stack([xs, ys], 1).astype(np.float64)
+        dist = []
+        for p in positions:
+            ends = cam.project(np.array([[p[0], p[1], 0.0], [p[0], p[1], height_mm]]))
+            a, b = ends
+            ab = b - a
+            s = np.clip(((pix - a) @ ab) / max(float(ab @ ab), 1e-9), 0.0, 1.0)
+            dist.append(np.linalg.norm(pix - (a + s[:, None] * ab), axis=1))
+        owner = np.argmin(np.stack(dist), axis=0) if dist else np.zeros(0, int)
+        for k in range(len(positions)):
+            m = np.zeros_like(mask, dtype=bool)
+            sel = owner == k
+            m[ys[sel], xs[sel]] = True
+            out[k].append(m)
+    return out
+
+
+def with_foreground(analyses, masks) -> list:
+    """Analyses whose foreground masks are replaced (for one person's
+    bootstrap)."""
+    out = []
+    for a, m in zip(analyses, masks):
+        m = np.asarray(m, bool).copy()
+        out.append(dataclasses.replace(a, foreground=dataclasses.replace(a.foreground, mask=m)))
+    return out

@@ -9,13 +9,17 @@ belong to.
 
 TOML layout (every key optional; unknown keys are rejected)::
 
-    prediction = "constant"        # or "acceleration"
+    prediction = "constant"        # or "velocity", "acceleration"
     prediction_window = 4          # T of the constant-acceleration fit
     [search]
     angle_step = 5.0
     angle_bound = 15.0
     position_step = 50.0
     position_bound = 100.0
+    rotations = "local"            # or "euler": how joint rotations are stepped
+    reassign = true                # re-assign edges with the pose found before each stage
+    passes = 2                     # runs of the whole decomposition per frame
+    refine = 0.5                   # steps and bounds of pass i scaled by refine ** i
     steps = { root_z = 25.0 }      # per-parameter overrides
     bounds = { torso_twist = 30.0 }
     [[search.stage]]               # the decomposition, in search order
@@ -48,7 +52,8 @@ from hiatrack.imaging.analysis import AnalysisConfig
 from hiatrack.imaging.chamfer import ChamferConfig
 from hiatrack.imaging.foreground import ForegroundConfig
 
-PREDICTIONS = ("constant", "acceleration")
+PREDICTIONS = ("constant", "velocity", "acceleration")
+ROTATION_CHARTS = ("local", "euler")
 _POSITIONS = ("root_x", "root_y", "root_z")
 
 
@@ -124,6 +129,33 @@ class SearchConfig:
         Per-parameter overrides.
     stages : tuple of SearchStage
         The leaves of the decomposition tree, in search order.
+    rotations : {"local", "euler"}
+        How a stage moves a Z-Y-Z joint (torso, shoulder, hip) whose
+        elevation and abduction it both searches. ``"euler"`` (the
+        dissertation's): lattice steps add to the Euler angles.
+        ``"local"`` (default): the steps are small rotations about the
+        joint's own axes, ``E = E_p̂ Ry(k_e η) ∘ Rx(k_a η) ∘ Rz(k_t η)`` as one
+        rotation vector, converted back to Euler angles. Near zero elevation
+        (arms and legs hanging) the Euler angles are singular: a walking
+        leg's abduction jumps by 100 degrees or more between frames while
+        the limb turns by 5, beyond any Euler neighbourhood; in the local
+        chart every direction of swing is one step away.
+    reassign : bool
+        Redo the model-guided filtering and edge assignment (§3.5) with the
+        pose found so far before every stage after the first. The
+        dissertation assigns the edges once per frame, from the prediction;
+        when the prediction is several centimetres off (a walking person,
+        constant prediction) edges go to the wrong units and the true pose
+        scores no better than the prediction.
+    passes : int
+        Times the whole decomposition is run per frame and person; each
+        pass starts from the previous one's result, its edges re-assigned
+        with it (with ``reassign``). A stage's budget is its total over the
+        passes, shared evenly.
+    refine : float
+        Pass ``i`` (from 0) searches with the steps and bounds scaled by
+        ``refine ** i``: 0.5 makes the second pass a half-step lattice
+        around the first pass's result (coarse to fine).
     """
 
     angle_step: float = 5.0
@@ -133,8 +165,22 @@ class SearchConfig:
     steps: dict = dataclasses.field(default_factory=dict)
     bounds: dict = dataclasses.field(default_factory=dict)
     stages: tuple = DEFAULT_STAGES
+    rotations: str = "local"
+    reassign: bool = True
+    passes: int = 2
+    refine: float = 0.5
 
     def __post_init__(self):
+        if isinstance(self.passes, bool) or not isinstance(self.passes, int) or self.passes < 1:
+            raise HiatrackError(f"search: passes must be an integer >= 1, got {self.passes!r}")
+        if isinstance(self.refine, bool) or not isinstance(self.refine, (int, float)) \
+                or not 0 < self.refine <= 1:
+            raise HiatrackError(f"search: refine must be in (0, 1], got {self.refine!r}")
+        if not isinstance(self.reassign, bool):
+            raise HiatrackError(f"search: reassign must be true or false, got {self.reassign!r}")
+        if self.rotations not in ROTATION_CHARTS:
+            raise HiatrackError(f"search: rotations must be one of {', '.join(ROTATION_CHARTS)}, "
+                                f"got {self.rotations!r}")
         for name in ("angle_step", "angle_bound", "position_step", "position_bound"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0:
@@ -197,9 +243,10 @@ class TrackConfig:
     chamfer : ChamferConfig
     analysis : AnalysisConfig
     lost : LostConfig
-    prediction : {"constant", "acceleration"}
-        §3.5: the current state (default), or a second-degree polynomial
-        fitted to the last ``prediction_window`` states, extrapolated.
+    prediction : {"constant", "velocity", "acceleration"}
+        §3.5: the current state (default), or a first- or second-degree
+        polynomial fitted to the last ``prediction_window`` states,
+        extrapolated (:func:`~hiatrack.tracking.predict.predict`).
     prediction_window : int
     """
 

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hiatrack.body.pose import N_POSE, POSE_INDEX, UNIT_NAMES
+from hiatrack.body.pose import N_POSE, POSE_INDEX, POSE_NAMES, UNIT_NAMES
 from hiatrack.imaging.score import score_changed
 from hiatrack.tracking.config import unit_of_parameter
 
@@ -66,6 +66,65 @@ def canonical_angles(poses) -> np.ndarray:
             out[..., e] = np.abs(out[..., e])
             out[..., a] = np.where(neg, (out[..., a] + 360.0) % 360.0 - 180.0, out[..., a])
             out[..., t] = np.where(neg, (out[..., t] + 360.0) % 360.0 - 180.0, out[..., t])
+    return out
+
+
+def local_chart_joints(parameters) -> tuple:
+    """The Z-Y-Z joints a stage steps in the local chart: those whose
+    elevation and abduction are both among ``parameters``.
+
+    Returns
+    -------
+    tuple of ((3,) int, (3,) int)
+        Per joint, the stage columns of its (elevation, abduction, twist)
+        (-1 for a twist the stage does not search) and their pose indices.
+    """
+    parameters = list(parameters)
+    out = []
+    for triple in EULER_TRIPLES:
+        names = [POSE_NAMES[i] for i in triple]
+        if names[0] in parameters and names[1] in parameters:
+            cols = np.array([parameters.index(n) if n in parameters else -1 for n in names])
+            out.append((cols, np.array(triple)))
+    return tuple(out)
+
+
+def step_locally(origin, offsets, joints) -> np.ndarray:
+    """Poses whose chart joints are turned about their own axes.
+
+    ``E = E_0 · exp([δ]×)`` (the Rodrigues rotation of ``δ``) with
+    ``δ = (δ_abduction, δ_elevation, δ_twist)`` about the joint's local x,
+    y and z axes (z along the limb, or up the torso), ``E_0`` the origin's
+    Z-Y-Z rotation (eq. 3.3); back to Euler angles with elevation in
+    [0, 180].
+
+    Parameters
+    ----------
+    origin : (22,) float
+    offsets : (M, P) float, degrees
+        Lattice offsets ``k η`` of the stage's parameters.
+    joints : from :func:`local_chart_joints`
+
+    Returns
+    -------
+    (M, 22) float64
+        ``origin`` with every chart joint's three angles replaced (other
+        parameters untouched).
+    """
+    from hiatrack.body.euler import euler_zyz_to_matrix, matrix_to_euler_zyz
+    from hiatrack.geometry import rodrigues_to_matrix
+
+    offsets = np.atleast_2d(offsets)
+    out = np.repeat(np.asarray(origin, np.float64)[None], len(offsets), axis=0)
+    for cols, (e, a, t) in joints:
+        delta = np.zeros((len(offsets), 3))
+        delta[:, 1] = offsets[:, cols[0]]
+        delta[:, 0] = offsets[:, cols[1]]
+        if cols[2] >= 0:
+            delta[:, 2] = offsets[:, cols[2]]
+        E0 = euler_zyz_to_matrix(*np.radians([origin[a], origin[e], origin[t]]))
+        phi, theta, psi = matrix_to_euler_zyz(E0 @ rodrigues_to_matrix(np.radians(delta)))
+        out[:, a], out[:, e], out[:, t] = np.degrees(phi), np.degrees(theta), np.degrees(psi)
     return out
 
 
@@ -120,10 +179,15 @@ class StageEvaluator:
     exact : bool, keyword-only
         Re-synthesize and re-score every unit of the stage for every state
         (see the module docstring).
+    rotations : {"local", "euler"}, keyword-only
+        How lattice steps move the Z-Y-Z joints whose elevation and
+        abduction the stage searches (:class:`~hiatrack.tracking.config.SearchConfig`):
+        small rotations about the joint's own axes (:func:`step_locally`),
+        or added to the Euler angles.
     """
 
     def __init__(self, synth, scene, poses, person, stage, steps, chamfer, *,
-                 exact: bool = False):
+                 exact: bool = False, rotations: str = "local"):
         self.exact = bool(exact)
         self.synth = synth
         self.scene = scene
@@ -135,15 +199,25 @@ class StageEvaluator:
         self.units = stage.units
         self.param_unit = np.array([unit_of_parameter(p) for p in stage.parameters])
         self.chamfer = chamfer
+        self.chart = local_chart_joints(stage.parameters) if rotations == "local" else ()
+        self._additive = np.ones(len(self.index), bool)
+        for cols, _ in self.chart:
+            self._additive[cols[cols >= 0]] = False
         self._scores: dict = {}
         self.evaluations = 0
 
     def pose_of(self, states) -> np.ndarray:
-        """(M, 22) poses of lattice states (M, P), negative elevations folded
-        (:func:`canonical_angles`)."""
+        """(M, 22) poses of lattice states (M, P): chart joints turned
+        locally (:func:`step_locally`), other parameters moved by
+        ``k η``, negative elevations folded (:func:`canonical_angles`)."""
         states = np.atleast_2d(states)
-        out = np.repeat(self.origin[None], len(states), axis=0)
-        out[:, self.index] += states * self.steps
+        offsets = states * self.steps
+        if self.chart:
+            out = step_locally(self.origin, offsets, self.chart)
+        else:
+            out = np.repeat(self.origin[None], len(states), axis=0)
+        add = self.index[self._additive]
+        out[:, add] += offsets[:, self._additive]
         return canonical_angles(out)
 
     def _base(self, pose):

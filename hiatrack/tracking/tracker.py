@@ -21,6 +21,7 @@ Per frame:
 from __future__ import annotations
 
 import dataclasses
+import logging
 
 import numpy as np
 
@@ -110,7 +111,22 @@ class Tracker:
                     for img, bg, v, cam in zip(images, backgrounds, views, self.cameras)]
         return analyses, scene_edges(analyses, metric=self.config.analysis.metric), views
 
-    def search(self, scene, poses, person: int, *, stages=None, search=None):
+    def reanalyze(self, analyses, poses):
+        """The filtering and assignment of ``analyses`` redone for ``poses``
+        (K, 22), on the same edges and foreground.
+
+        Returns
+        -------
+        analyses : list of ViewAnalysis
+        scene : SceneEdges
+        """
+        from hiatrack.imaging.analysis import reassign, scene_edges
+
+        views = self.synth.render(poses)
+        analyses = [reassign(a, v, self.config.analysis) for a, v in zip(analyses, views)]
+        return analyses, scene_edges(analyses, metric=self.config.analysis.metric)
+
+    def search(self, scene, poses, person: int, *, stages=None, search=None, analyses=None):
         """The decomposed best-first search of one person (eq. 3.11–3.14).
 
         Parameters
@@ -121,6 +137,10 @@ class Tracker:
         person : int
         stages : sequence of SearchStage, optional
         search : SearchConfig, optional
+        analyses : sequence of ViewAnalysis, optional
+            The views ``scene`` came from; with ``search.reassign`` their
+            edges are re-assigned with the pose found so far before every
+            stage after the first.
 
         Returns
         -------
@@ -131,23 +151,50 @@ class Tracker:
         stages = search.stages if stages is None else stages
         poses = np.array(poses, np.float64)
         evaluations = 0
-        for stage in stages:
-            steps = np.array([search.step_of(p) for p in stage.parameters])
-            bounds = np.array([search.bound_of(p) for p in stage.parameters])
+        for i, stage in enumerate(tuple(stages) * search.passes):
+            if i and analyses is not None and search.reassign:
+                analyses, scene = self.reanalyze(analyses, poses)
+            run = i // len(stages)
+            scale = search.refine ** run
+            budget = max(1, stage.budget // search.passes
+                         + int(run < stage.budget % search.passes))
+            steps = scale * np.array([search.step_of(p) for p in stage.parameters])
+            bounds = scale * np.array([search.bound_of(p) for p in stage.parameters])
             k = np.floor(bounds / steps + 1e-9).astype(np.int64)
             ev = StageEvaluator(self.synth, scene, poses, person, stage, steps,
-                                self.config.chamfer)
+                                self.config.chamfer, rotations=search.rotations)
             valid = lambda states, ev=ev: self.limits.contains(ev.pose_of(states))  # noqa: E731
             # A prediction outside the limits (e.g. extrapolated) is clipped first.
             ev.origin = self.limits.clip(ev.origin)
-            result = best_first(ev, len(steps), -k, k, stage.budget, valid=valid)
+            result = best_first(ev, len(steps), -k, k, budget, valid=valid)
             poses[person] = ev.pose_of(result.best)[0]
             evaluations += result.evaluations
         return poses[person], evaluations
 
-    def bootstrap(self, images, backgrounds, poses, person: int = 0, *, rng=None):
+    def bootstrap(self, images, backgrounds, poses, person: int = 0, *, rng=None,
+                  foreground=None, plain=None, starts: int = 2, rounds: int = 3):
         """Bootstrap one person from the images (§3.4 "Initialization"), then
         refine by the decomposed search.
+
+        Parameters
+        ----------
+        images, backgrounds : sequence of (H, W, 3) uint8
+        poses : (K, 22) float
+            Everybody's current poses (the others stay there).
+        person : int
+        rng : np.random.Generator, optional, keyword-only
+        foreground : sequence of (H, W) bool, optional, keyword-only
+            This person's share of each view's foreground
+            (:func:`~hiatrack.tracking.bootstrap.split_foreground`); default
+            the whole foreground.
+        plain : sequence of ViewAnalysis, optional, keyword-only
+            The views analysed without a prediction, if already done.
+        starts : int, keyword-only
+            Facing candidates refined by the full search: the best by
+            whole-body score after the limb grids, and the best limb fit.
+        rounds : int, keyword-only
+            Searches per start at most, repeated while the score improves
+            by more than 1 %.
 
         Returns
         -------
@@ -155,12 +202,20 @@ class Tracker:
         evaluations : int
         status : str
         """
-        from hiatrack.imaging.analysis import analyze_view
-        from hiatrack.tracking.bootstrap import bootstrap_person, torso_axis, torso_from_axis
+        from hiatrack.imaging.analysis import analyze_view, reassign, scene_edges
+        from hiatrack.tracking.bootstrap import (
+            bootstrap_person,
+            torso_axis,
+            torso_from_axis,
+            with_foreground,
+        )
 
         rng = np.random.default_rng(0) if rng is None else rng
-        plain = [analyze_view(img, bg, self.config.analysis, camera=cam.name)
-                 for img, bg, cam in zip(images, backgrounds, self.cameras)]
+        if plain is None:
+            plain = [analyze_view(img, bg, self.config.analysis, camera=cam.name)
+                     for img, bg, cam in zip(images, backgrounds, self.cameras)]
+        if foreground is not None:
+            plain = with_foreground(plain, foreground)
         axis = torso_axis(plain, self.cameras, rng=rng)
         if axis.pose is None:
             return None, 0, axis.status
@@ -171,13 +226,10 @@ class Tracker:
         # prediction: generous filtering so that raised limbs' edges survive.
         relaxed = dataclasses.replace(self.config.analysis, filter_threshold_px=60.0,
                                       assignment_ratio=0.5)
-        from hiatrack.imaging.analysis import scene_edges
 
-        def scene_for(guess):
+        def scene_for(guess):  # the edges and foreground are the frame's: re-assign only
             views = self.synth.render(guess)
-            return scene_edges([analyze_view(img, bg, relaxed, predicted=v, camera=cam.name)
-                                for img, bg, v, cam in zip(images, backgrounds, views,
-                                                           self.cameras)])
+            return scene_edges([reassign(a, v, relaxed) for a, v in zip(plain, views)])
 
         boot = bootstrap_person(plain, self.cameras, self.model(person), self.synth,
                                 scene_for(rough), person=person, poses=rough,
@@ -185,11 +237,89 @@ class Tracker:
                                 scene_for=scene_for)
         if boot.pose is None:
             return None, boot.evaluations, boot.status
-        rough[person] = boot.pose
-        # Re-analyse with the bootstrap pose, then the ordinary search.
-        _, scene, _ = self.analyze(images, backgrounds, rough)
-        pose, n = self.search(scene, rough, person)
-        return pose, boot.evaluations + n, "ok"
+        # Front and back (and quarter turns) fit the edges about equally well
+        # with the limbs on a coarse grid; the full search tells them apart.
+        # Refine the best ``starts`` candidates by whole-body score and the
+        # best limb fit by the decomposed search, keep the best result.
+        ranked = []
+        for i, cand in enumerate(boot.candidates):  # best limb fit first
+            trial = rough.copy()
+            trial[person] = cand
+            ranked.append((self._score(plain, trial)[person], i, trial))
+        evaluations = boot.evaluations + len(ranked)
+        # The best whole-body scores, and the best limb fit (elbows and knees
+        # bent on the grid tell front from back where they are bent).
+        chosen = sorted(ranked, key=lambda r: r[0])[:max(1, starts)]
+        if all(r[1] != 0 for r in chosen):
+            chosen.append(ranked[0])
+        best = None
+        for before, _, trial in chosen:
+            trial, score = trial.copy(), before
+            for _ in range(rounds):  # searched again while it improves
+                analyses, scene = self.reanalyze(plain, trial)
+                pose, n = self.search(scene, trial, person, analyses=analyses)
+                evaluations += n
+                moved = trial.copy()
+                moved[person] = pose
+                new = self._score(plain, moved)[person]
+                if new >= score:
+                    break
+                improved, trial, score = score - new, moved, new
+                if improved < 0.01 * score:
+                    break
+            logging.getLogger(__name__).debug(
+                "bootstrap person %d: start %s score %.3f -> %.3f", person,
+                np.round(trial[person][:6], 1), before, score)
+            if best is None or score < best[0]:
+                best = (score, trial[person])
+        return best[1], evaluations, "ok"
+
+    def _score(self, analyses, poses) -> np.ndarray:
+        """(K,) final scores of ``poses`` with the edges assigned to them."""
+        _, scene = self.reanalyze(analyses, poses)
+        return final_scores(self.synth, scene, poses, self.config.chamfer)
+
+    def bootstrap_people(self, images, backgrounds, *, rng=None):
+        """First poses of all ``n_people`` from the images: the people are
+        found on the floor (:func:`~hiatrack.tracking.bootstrap.locate_people`),
+        each view's foreground is split between them, and each is
+        bootstrapped in turn (:meth:`bootstrap`) with the others at their
+        rough or bootstrapped poses, so that they occlude each other in the
+        synthesis.
+
+        Returns
+        -------
+        poses : (K, 22) float64 or None (fewer people found than tracked)
+        evaluations : (K,) int64
+        status : str
+        """
+        from hiatrack.imaging.analysis import analyze_view
+        from hiatrack.tracking.bootstrap import head_top_height, locate_people, split_foreground
+
+        rng = np.random.default_rng(0) if rng is None else rng
+        plain = [analyze_view(img, bg, self.config.analysis, camera=cam.name)
+                 for img, bg, cam in zip(images, backgrounds, self.cameras)]
+        model = self.model(0)
+        height = model.standing_root_z() + head_top_height(model)
+        masks = [a.foreground.mask for a in plain]
+        found = locate_people(masks, self.cameras, self.n_people, height_mm=height)
+        if len(found.positions) < self.n_people:
+            return None, np.zeros(self.n_people, np.int64), (
+                f"found {len(found.positions)} of {self.n_people} people on the floor")
+        shares = split_foreground(masks, self.cameras, found.positions, height_mm=height)
+        from hiatrack.body.pose import rest_pose
+
+        poses = np.stack([rest_pose((x, y, self.model(k).standing_root_z()))
+                          for k, (x, y) in enumerate(found.positions)])
+        evaluations = np.zeros(self.n_people, np.int64)
+        for k in range(self.n_people):
+            pose, n, how = self.bootstrap(images, backgrounds, poses, k, rng=rng,
+                                          foreground=shares[k], plain=plain)
+            evaluations[k] = n
+            if pose is None:
+                return None, evaluations, f"person {k}: {how}"
+            poses[k] = pose
+        return poses, evaluations, "ok"
 
     def step(self, images, backgrounds, predicted, recent_scores=None) -> FrameEstimate:
         """Track one frame from a prediction.
@@ -206,7 +336,13 @@ class Tracker:
         poses = predicted.copy()
         evaluations = np.zeros(self.n_people, np.int64)
         for person in range(self.n_people):
-            poses[person], evaluations[person] = self.search(scene, poses, person)
+            base, base_scene = analyses, scene
+            if person and self.config.search.reassign:  # earlier people at their best
+                base, base_scene = self.reanalyze(analyses, poses)
+            poses[person], evaluations[person] = self.search(base_scene, poses, person,
+                                                             analyses=base)
+        if self.config.search.reassign:
+            _, scene = self.reanalyze(analyses, poses)
         scores = final_scores(self.synth, scene, poses, self.config.chamfer)
         status = np.zeros(self.n_people, np.int8)
         lost = self.config.lost
@@ -215,9 +351,9 @@ class Tracker:
             if not lost.enabled or not self._is_lost(scores[person], recent):
                 continue
             status[person] = LOST
-            if self.n_people > 1:
-                continue  # the bootstrap handles people who do not overlap only
-            pose, n, how = self.bootstrap(images, backgrounds, poses, person)
+            pose, n, how = self.bootstrap(images, backgrounds, poses, person,
+                                          foreground=self._share(images, backgrounds, poses,
+                                                                 person))
             evaluations[person] += n
             if pose is None:
                 continue
@@ -230,6 +366,27 @@ class Tracker:
                 status[person] = INITIALIZED if not self._is_lost(s2, recent) else LOST
         return FrameEstimate(poses, scores, status, evaluations, predicted, tuple(analyses),
                              tuple(views))
+
+    def _share(self, images, backgrounds, poses, person):
+        """With several people, ``person``'s share of the foreground for a
+        re-bootstrap: split by the floor positions of the others' current
+        fits and the best-supported column of what is left near its own."""
+        if self.n_people == 1:
+            return None
+        from hiatrack.imaging.analysis import analyze_view
+        from hiatrack.tracking.bootstrap import head_top_height, locate_people, split_foreground
+
+        masks = [analyze_view(img, bg, self.config.analysis, camera=cam.name).foreground.mask
+                 for img, bg, cam in zip(images, backgrounds, self.cameras)]
+        model = self.model(person)
+        height = model.standing_root_z() + head_top_height(model)
+        found = locate_people(masks, self.cameras, self.n_people, height_mm=height)
+        positions = np.array(poses, np.float64)[:, :2].copy()
+        if len(found.positions):
+            # the located column nearest to where this person was
+            d = np.linalg.norm(found.positions - positions[person], axis=1)
+            positions[person] = found.positions[int(np.argmin(d))]
+        return split_foreground(masks, self.cameras, positions, height_mm=height)[person]
 
     def _is_lost(self, score: float, recent) -> bool:
         lost = self.config.lost

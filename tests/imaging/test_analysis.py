@@ -107,6 +107,25 @@ def test_without_prediction_every_foreground_edge_is_kept():
         scene_edges([a])
 
 
+def test_reassign_equals_a_fresh_analysis_with_that_prediction():
+    from hiatrack.imaging.analysis import reassign
+
+    rec = load_recording("turn-walk")
+    c = rec.rig.names[1]
+    first = analyze_view(rec.frame(c, 5), rec.backgrounds[c], predicted=rec.truth(0)[1],
+                         camera=c)
+    again = reassign(first, rec.truth(5)[1])
+    fresh = analyze_view(rec.frame(c, 5), rec.backgrounds[c], predicted=rec.truth(5)[1],
+                         camera=c)
+    np.testing.assert_array_equal(again.kept.points, fresh.kept.points)
+    np.testing.assert_array_equal(again.membership, fresh.membership)
+    assert again.foreground is first.foreground and again.edges is first.edges
+    # a worse prediction assigns worse
+    a0, _ = assignment_accuracy(first.kept.points, first.membership, rec.truth(5)[1].labels)
+    a5, _ = assignment_accuracy(again.kept.points, again.membership, rec.truth(5)[1].labels)
+    assert a5 > a0
+
+
 def test_size_mismatch_names_the_camera():
     img = np.zeros((20, 30, 3), np.uint8)
     with pytest.raises(HiatrackError, match="'LEFT'"):

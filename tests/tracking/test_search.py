@@ -79,16 +79,46 @@ def test_best_first_equals_exhaustive_search_on_a_unimodal_lattice():
 
 
 def test_prediction_constant_and_constant_acceleration():
+    from hiatrack.tracking.evaluate import EULER_TRIPLES
+
+    euler = [i for triple in EULER_TRIPLES for i in triple]
+    plain = [i for i in range(22) if i not in euler]
     t = np.arange(6, dtype=float)
-    history = np.stack([3 + 2 * t - 0.5 * t ** 2] * 22, axis=1)
+    history = np.zeros((6, 22))
+    history[:, plain] = (3 + 2 * t - 0.5 * t ** 2)[:, None]
     np.testing.assert_array_equal(predict(history), history[-1])
     want = 3 + 2 * 6 - 0.5 * 36
-    np.testing.assert_allclose(predict(history, mode="acceleration", window=4), want)
+    np.testing.assert_allclose(predict(history, mode="acceleration", window=4)[plain], want)
+    np.testing.assert_allclose(predict(history, mode="velocity", window=2)[plain],
+                               2 * history[-1, plain] - history[-2, plain])
     # two states: constant velocity
-    np.testing.assert_allclose(predict(history[:2], mode="acceleration"), 2 * history[1]
-                               - history[0])
+    np.testing.assert_allclose(predict(history[:2], mode="acceleration")[plain],
+                               2 * history[1, plain] - history[0, plain])
     with pytest.raises(HiatrackError):
         predict(np.zeros((0, 22)))
+
+
+@pytest.mark.parametrize("mode", ["velocity", "acceleration"])
+def test_prediction_extrapolates_joint_rotations_as_rotations(mode):
+    """A limb turning at a constant rate about a fixed axis of its own frame
+    is predicted exactly, also when it swings past the vertical, where its
+    Euler abduction jumps by over 60 degrees in a frame."""
+    from hiatrack.body.euler import euler_zyz_to_matrix, matrix_to_euler_zyz
+    from hiatrack.geometry import rodrigues_to_matrix, rotation_angle_deg
+    from hiatrack.tracking.evaluate import EULER_TRIPLES
+
+    R0 = euler_zyz_to_matrix(*np.radians([70.0, 12.0, 0.0]))
+    omega = np.radians([0.8, -4.0, 0.0])  # per frame, local axes
+    frames = np.arange(7)
+    R = R0 @ rodrigues_to_matrix(frames[:, None] * omega)
+    phi, theta, psi = (np.degrees(a) for a in matrix_to_euler_zyz(R))
+    history = np.zeros((7, 22))
+    e, a, tw = EULER_TRIPLES[3]  # left hip
+    history[:, a], history[:, e], history[:, tw] = phi, theta, psi
+    assert np.max(np.abs(np.diff(phi))) > 60  # the jump the polynomial cannot follow
+    got = predict(history[:-1], mode=mode, window=4)
+    R_got = euler_zyz_to_matrix(*np.radians([got[a], got[e], got[tw]]))
+    assert rotation_angle_deg(R_got, R[-1]) < 1e-6
 
 
 def test_config_round_trip_and_errors():
@@ -109,11 +139,72 @@ def test_config_round_trip_and_errors():
         SearchStage("x", ("root_x",), 0)
     with pytest.raises(HiatrackError, match="prediction"):
         TrackConfig(prediction="kalman")
+    for key, bad in (("passes", 0), ("refine", 1.5), ("refine", 0), ("rotations", "quat"),
+                     ("reassign", "yes")):
+        with pytest.raises(HiatrackError, match=key):
+            config_from_dict({"search": {key: bad}})
+    assert config_from_dict({"search": {"passes": 1, "rotations": "euler"}}).search.passes == 1
     custom = config_from_dict({"search": {"stage": [{"name": "all", "parameters": ["root_x",
                                                                                    "root_y"],
                                                      "budget": 7}], "steps": {"root_x": 10.0}},
                                "prediction": "acceleration"})
     assert custom.search.stages[0].budget == 7 and custom.search.step_of("root_x") == 10.0
+
+
+def test_local_chart_steps_turn_the_joint_about_its_own_axes():
+    from hiatrack.body.euler import euler_zyz_to_matrix
+    from hiatrack.geometry import rodrigues_to_matrix, rotation_angle_deg
+    from hiatrack.tracking.evaluate import EULER_TRIPLES, local_chart_joints, step_locally
+
+    stage = DEFAULT_STAGES[1]  # torso twist + both arms
+    joints = local_chart_joints(stage.parameters)
+    # the shoulders are stepped locally; the torso (twist alone here) is not
+    assert [tuple(p) for _, p in joints] == [EULER_TRIPLES[1], EULER_TRIPLES[2]]
+    assert [len(j[0]) for j in joints] == [3, 3]
+    origin = np.zeros(22)
+    origin[6:14] = [12.0, 60.0, -55.0, 20.0, 3.0, -140.0, 30.0, 10.0]
+    rng = np.random.default_rng(1)
+    offsets = rng.integers(-3, 4, (50, len(stage.parameters))) * 5.0
+    poses = step_locally(origin, offsets, joints)
+    untouched = [i for i in range(22) if i not in (6, 7, 8, 10, 11, 12)]
+    np.testing.assert_array_equal(poses[:, untouched], np.repeat(origin[None], 50, 0)[:, untouched])
+    names = list(stage.parameters)
+    for cols, (e, a, t) in joints:
+        R0 = euler_zyz_to_matrix(*np.radians([origin[a], origin[e], origin[t]]))
+        R = euler_zyz_to_matrix(*np.radians([poses[:, a], poses[:, e], poses[:, t]]))
+        delta = np.radians(np.stack([offsets[:, cols[1]], offsets[:, cols[0]],
+                                     offsets[:, cols[2]]], axis=1))
+        np.testing.assert_allclose(R, R0 @ rodrigues_to_matrix(delta), atol=1e-12)
+        np.testing.assert_allclose(rotation_angle_deg(R0, R),
+                                   np.degrees(np.linalg.norm(delta, axis=1)), atol=1e-6)
+        assert np.all((poses[:, e] >= 0) & (poses[:, e] <= 180))
+        # a step of the twist slot alone is the Euler twist
+        twist_only = np.zeros((1, len(names)))
+        twist_only[0, cols[2]] = 5.0
+        p = step_locally(origin, twist_only, joints)[0]
+        np.testing.assert_allclose(euler_zyz_to_matrix(*np.radians([p[a], p[e], p[t]])),
+                                   euler_zyz_to_matrix(*np.radians([origin[a], origin[e],
+                                                                    origin[t] + 5.0])),
+                                   atol=1e-12)
+
+
+def test_walking_legs_move_one_local_step_per_frame():
+    """In turn-walk the hip abduction jumps by ~70 degrees between frames
+    while the leg turns by about 5: the local chart keeps the true next pose
+    within the one-step neighbourhood."""
+    from pathlib import Path
+
+    from hiatrack.body.euler import euler_zyz_to_matrix
+    from hiatrack.geometry import matrix_to_rodrigues
+    from hiatrack.io.track_h5 import read_track
+
+    truth = read_track(Path(__file__).parents[2] / "fixtures/turn-walk/ground_truth/track.h5")
+    p = truth.poses[0]
+    e, a, t = 14, 15, 16  # left hip
+    assert np.max(np.abs(np.diff(p[:, a]))) > 60
+    R = euler_zyz_to_matrix(*np.radians(p[:, [a, e, t]].T))
+    local = np.degrees(matrix_to_rodrigues(np.swapaxes(R[:-1], 1, 2) @ R[1:]))
+    assert np.max(np.abs(local)) < 6.0
 
 
 def test_folding_negative_elevations_keeps_the_pose():

@@ -73,7 +73,9 @@ def test_search_recovers_a_perturbed_pose(rec, tracker):
     assert est.evaluations[0] <= 160
 
 
-def test_a_wrong_pose_is_judged_lost_and_the_bootstrap_recovers(rec, tracker):
+def test_a_wrong_pose_is_judged_lost_and_the_bootstrap_recovers(rec):
+    # The default budgets: telling front from back needs the full search.
+    tracker = Tracker(rec.model, rec.rig.cameras)
     t = 0
     images, bgs = frame(rec, t)
     wrong = rec.poses[t, 0].copy()
