@@ -77,6 +77,7 @@ bench: $(STAMP)
 	$(PY) bench/bench_dtw.py
 	$(PY) bench/bench_snake.py
 	$(PY) bench/bench_head_ekf.py
+	$(PY) bench/bench_acquisition.py
 
 # A leading "-": the script exits 1 while one of its issue's acceptance
 # targets is missed (it says which); make goes on to the next.
@@ -94,6 +95,8 @@ experiments: $(STAMP)
 	$(PY) experiments/snake_accuracy.py
 	$(PY) experiments/snake_sequence.py
 	-$(PY) experiments/head_ekf_accuracy.py
+	-$(PY) experiments/acquisition_accuracy.py
+	-$(PY) experiments/acquisition_tracking.py
 
 figures: $(STAMP) system-deps
 	$(PY) docs/make_figures.py

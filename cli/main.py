@@ -21,6 +21,7 @@ from hiatrack.errors import HiatrackError
 
 #: name -> (module, attribute, one-line help shown by ``hiatrack --help``)
 COMMANDS = {
+    "acquire-model": ("cli.acquire", "acquire_model", "Body model from a front and a side view."),
     "calibrate": ("cli.calibrate", "calibrate", "Calibrate a camera rig from board images."),
     "head-ekf": ("cli.head_ekf", "head_ekf", "Head motion and structure by EKF (ch. 5)."),
     "model": ("cli.model", "model", "Body-model utilities: default model, mesh export."),
