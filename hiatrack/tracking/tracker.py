@@ -27,7 +27,7 @@ import numpy as np
 
 from hiatrack.body.pose import N_POSE
 from hiatrack.errors import HiatrackError
-from hiatrack.tracking.config import TrackConfig
+from hiatrack.tracking.config import SearchStage, TrackConfig
 from hiatrack.tracking.evaluate import StageEvaluator, final_scores
 from hiatrack.tracking.search import best_first
 
@@ -191,7 +191,8 @@ class Tracker:
             The views analysed without a prediction, if already done.
         starts : int, keyword-only
             Facing candidates refined by the full search: the best by
-            whole-body score after the limb grids, and the best limb fit.
+            whole-body score after the limb grids (each also with the limbs
+            at rest), and the best limb fit.
         rounds : int, keyword-only
             Searches per start at most, repeated while the score improves
             by more than 1 %.
@@ -250,14 +251,31 @@ class Tracker:
         # The best whole-body scores, and the best limb fit (elbows and knees
         # bent on the grid tell front from back where they are bent).
         chosen = sorted(ranked, key=lambda r: r[0])[:max(1, starts)]
+        best_fits = list(chosen)
         if all(r[1] != 0 for r in chosen):
             chosen.append(ranked[0])
+        # The same facings with the limbs at rest: a grid pose a coarse step
+        # off can hold the search in a wrong fit that the rest pose avoids.
+        from hiatrack.body.pose import rest_pose
+
+        for _, _, trial in best_fits:
+            resting = trial.copy()
+            resting[person, 6:] = rest_pose()[6:]
+            chosen.append((self._score(plain, resting)[person], -1, resting))
+        # The refining search starts with a "facing" stage: the torso twist
+        # alone within ±30°, scored on the torso-head outline. In the arms
+        # stage a twist step drags both arms off their edges, so from 15°
+        # off the search fits the arms to the wrong facing instead.
+        search = dataclasses.replace(self.config.search,
+                                     bounds={"torso_twist": 30.0, **self.config.search.bounds})
+        stages = (SearchStage("facing", ("torso_twist",), 26),) + tuple(search.stages)
         best = None
         for before, _, trial in chosen:
             trial, score = trial.copy(), before
             for _ in range(rounds):  # searched again while it improves
                 analyses, scene = self.reanalyze(plain, trial)
-                pose, n = self.search(scene, trial, person, analyses=analyses)
+                pose, n = self.search(scene, trial, person, analyses=analyses, stages=stages,
+                                      search=search)
                 evaluations += n
                 moved = trial.copy()
                 moved[person] = pose
@@ -370,7 +388,9 @@ class Tracker:
     def _share(self, images, backgrounds, poses, person):
         """With several people, ``person``'s share of the foreground for a
         re-bootstrap: split by the floor positions of the others' current
-        fits and the best-supported column of what is left near its own."""
+        fits and, for this person, of the located column
+        (:func:`~hiatrack.tracking.bootstrap.locate_people`) nearest its
+        current fit."""
         if self.n_people == 1:
             return None
         from hiatrack.imaging.analysis import analyze_view
