@@ -58,6 +58,7 @@ from hiatrack.acquisition.region import (
     refine_limbs,
     refine_placement,
     region_data,
+    row_sums,
 )
 from hiatrack.acquisition.shape import Param, coarse_to_fine, contour_score, plane_data
 from hiatrack.body.pose import N_POSE, PART_NAMES, POSE_INDEX, SHAPE_OF_PART
@@ -328,20 +329,25 @@ def acquire(labels: dict, cameras: dict, *, progress=None, search_levels: int = 
     return Acquisition(model, pose, geo.front, geo.side, fits, joints, geo.lines, angle)
 
 
-def _polish_by_regions(values, build, datas, steps, levels):
+def _polish_by_regions(values, build, datas, steps, levels, hidden=None):
     """A pattern search from ``values`` over the parameters in ``steps``
     (first steps; bounds 4 steps either way) minimizing the region cost of
-    the part ``build(values)`` places (one placement) in ``datas``."""
+    the part ``build(values)`` places (one placement) in ``datas``;
+    ``hidden(values, view index)``, optional, gives the ``hidden`` argument
+    of :func:`~hiatrack.acquisition.region.region_cost` per view."""
     from hiatrack.acquisition.region import region_cost
 
-    datas = [d for d in datas if d is not None]
-    if not datas:
+    views = [i for i, d in enumerate(datas) if d is not None]
+    if not views:
         return values
 
     def objective(v):
-        sq, placements = build({**values, **v})
+        v = {**values, **v}
+        sq, placements = build(v)
         R, c = placements[0]
-        return sum(region_cost(sq, R, c, d) for d in datas)
+        return sum(region_cost(sq, R, c, datas[i],
+                               hidden=None if hidden is None else hidden(v, i))
+                   for i in views)
 
     res = coarse_to_fine(objective, [Param(k, values[k], values[k] - 4 * st, values[k] + 4 * st, st)
                                      for k, st in steps.items()], levels=levels)
@@ -519,9 +525,12 @@ def _fit(labels, cam, geo, frame, joints, shapes_in, progress, search_levels, fi
     h_c0 = h_line.point
     h_a3 = 0.5 * h_line.length
 
+    def head_offset(v):  # dx, dy: set by the polish only
+        return v["dz"] * z_axis + v.get("dx", 0.0) * R_t[:, 0] + v.get("dy", 0.0) * R_t[:, 1]
+
     def build_head(v):
         sq = SuperQuadric(1.0, v["a1"], v["a2"], v["a3"], v["e1"], E2_PRIOR["head"], 0.0, 0.0)
-        return sq, [(R_t, h_c0 + v["dz"] * z_axis)]
+        return sq, [(R_t, h_c0 + head_offset(v))]
 
     a1_0 = half_mm(side, "head", h_c0) or 90.0
     a2_0 = half_mm(front, "head", h_c0) or 80.0
@@ -535,15 +544,33 @@ def _fit(labels, cam, geo, frame, joints, shapes_in, progress, search_levels, fi
         # Polish by the head's regions: nothing hides the head, but its
         # chamfer data leave a shallow valley along a3, e1 and dz (its lower
         # border is the neck's); its whole region in both views does not.
-        hv = _polish_by_regions(hv, build_head, _regions(labels, cam, names, ("head",),
-                                                         lines)["head"],
+        # The regions also move the centre across the axis (dx, dy): the
+        # triangulated axis' point is a centroid that label noise shifts by
+        # pixels.
+        # Where the head's cross-section contains the neck's (the neck's
+        # radius as measured), the head hides the neck: neck pixels inside
+        # the head's silhouette above that height count against it.
+        r_neck = np.mean([half_mm(v, "neck", neck_joint) or 0.0 for v in (side, front)])
+        neck_rows = [row_sums(labels[v] == PART_NAMES.index("neck") + 1) for v in names]
+
+        def neck_hidden(v, i):
+            inner = min(v["a1"], v["a2"])
+            if r_neck <= 0.0 or r_neck >= inner:
+                return None
+            z = -v["a3"] * (1.0 - (r_neck / inner) ** (2.0 / v["e1"])) ** (v["e1"] / 2.0)
+            point = h_c0 + head_offset(v) + z * z_axis
+            return neck_rows[i], float(cam[names[i]].project(point[None])[0, 1])
+
+        hv = _polish_by_regions({"dx": 0.0, "dy": 0.0, **hv}, build_head,
+                                _regions(labels, cam, names, ("head",), lines)["head"],
             {"a1": 0.04 * hv["a1"], "a2": 0.04 * hv["a2"], "a3": 0.06 * hv["a3"],
-             "e1": 0.08, "dz": 0.03 * hv["a3"]}, search_levels)
+             "e1": 0.08, "dz": 0.03 * hv["a3"], "dx": 0.03 * hv["a1"],
+             "dy": 0.03 * hv["a2"]}, search_levels, hidden=neck_hidden)
         sq, _ = build_head(hv)
         fits["head"] = dataclasses.replace(fits["head"], superquadric=sq)
         shapes["head"] = sq
         stored["head"] = dict(hv)
-    head_center = h_c0 + hv["dz"] * z_axis
+    head_center = h_c0 + head_offset(hv)
 
     # -- neck: placement by convention, widths free.
     head_bottom = float((head_center - neck_joint) @ z_axis) - hv["a3"]
@@ -551,17 +578,19 @@ def _fit(labels, cam, geo, frame, joints, shapes_in, progress, search_levels, fi
     n_lo, n_hi = -0.2 * gap, gap + 0.25 * gap
     n_center = neck_joint + 0.5 * (n_lo + n_hi) * z_axis
     n_a3 = 0.5 * (n_hi - n_lo)
-    a1_0 = half_mm(side, "neck", n_center) or 50.0
-    a2_0 = half_mm(front, "neck", n_center) or 50.0
+    # One radius: the neck's cross-section is close to round, and both its
+    # ends are hidden, so each view shows a strip a few pixels high whose
+    # label noise does not average out; the two views together fix it.
+    r_0 = np.mean([half_mm(side, "neck", n_center) or 50.0,
+                   half_mm(front, "neck", n_center) or 50.0])
 
     def build_neck(v):
-        sq = SuperQuadric(1.0, v["a1"], v["a2"], n_a3, NECK_E1, E2_PRIOR["neck"], 0.0, 0.0)
+        sq = SuperQuadric(1.0, v["r"], v["r"], n_a3, NECK_E1, E2_PRIOR["neck"], 0.0, 0.0)
         return sq, [(R_t, n_center)]
 
-    nv = run("neck", [Param("a1", a1_0, 0.4 * a1_0, 2.5 * a1_0, 0.12 * a1_0),
-                      Param("a2", a2_0, 0.4 * a2_0, 2.5 * a2_0, 0.12 * a2_0)],
-             build_neck, ["neck"], ("a1", "a2"))
-    shapes["neck"] = SuperQuadric(1.0, nv["a1"], nv["a2"], n_a3, NECK_E1, E2_PRIOR["neck"])
+    nv = run("neck", [Param("r", r_0, 0.4 * r_0, 2.5 * r_0, 0.12 * r_0)],
+             build_neck, ["neck"], ("r",))
+    shapes["neck"] = SuperQuadric(1.0, nv["r"], nv["r"], n_a3, NECK_E1, E2_PRIOR["neck"])
 
     # -- limbs: left and right jointly; a3 = half the segment.
     limb_geom = {}

@@ -24,7 +24,9 @@ labelled pixel. Pixels of *other* parts inside ``P`` cost nothing: the part
 may be hidden there (the label image keeps the nearest part), so occlusion
 boundaries again count as unknown, not as shape; except the parts known to
 lie behind it (``behind`` of :func:`region_data`), which count as
-background: it would hide them.
+background: it would hide them; and the neck's pixels inside the head's
+silhouette above the height where the head's cross-section contains the
+neck's (``hidden`` of :func:`region_cost`): the head hides the neck there.
 
 The searches are coordinate (pattern) searches with halving steps
 (:func:`hiatrack.acquisition.shape.coarse_to_fine`).
@@ -61,7 +63,7 @@ class RegionData:
     background_rows: np.ndarray
 
 
-def _row_sums(a: np.ndarray) -> np.ndarray:
+def row_sums(a: np.ndarray) -> np.ndarray:
     out = np.zeros((a.shape[0], a.shape[1] + 1), np.int64)
     np.cumsum(a, axis=1, out=out[:, 1:])
     return out
@@ -79,7 +81,7 @@ def region_data(camera, labels, label: int, *, behind=(),
     if area < min_area:
         return None
     background = (lab == 0) | np.isin(lab, np.asarray(behind, dtype=lab.dtype))
-    return RegionData(camera, mask, background, area, _row_sums(mask), _row_sums(background))
+    return RegionData(camera, mask, background, area, row_sums(mask), row_sums(background))
 
 
 def silhouette_px(shape, R, c, camera, *, n_u: int = 13, n_v: int = 16) -> np.ndarray:
@@ -131,9 +133,14 @@ def polygon_spans(poly: np.ndarray, size) -> tuple[np.ndarray, np.ndarray, np.nd
     return rows, c0, c1
 
 
-def region_cost(shape, R, c, data: RegionData) -> float:
+def region_cost(shape, R, c, data: RegionData, *, hidden=None) -> float:
     """The region cost (module docstring) of a placed part in one view:
-    pixel centres inside the silhouette polygon count as covered."""
+    pixel centres inside the silhouette polygon count as covered.
+
+    ``hidden``, optional: ``(rows, y)``, the running row sums (as
+    :attr:`RegionData.mask_rows`) of another part's pixels that the part
+    must hide above image row ``y`` (rows ``< y``): those inside the
+    silhouette count as background too (the neck inside the head)."""
     poly = silhouette_px(shape, R, c, data.camera)
     h, w = data.mask.shape
     if len(poly) < 3:
@@ -142,6 +149,10 @@ def region_cost(shape, R, c, data: RegionData) -> float:
     c1 = np.maximum(c1, c0)
     inside = int(np.sum(data.mask_rows[rows, c1] - data.mask_rows[rows, c0]))
     extra = int(np.sum(data.background_rows[rows, c1] - data.background_rows[rows, c0]))
+    if hidden is not None:
+        other, y = hidden
+        above = rows < y
+        extra += int(np.sum(other[rows[above], c1[above]] - other[rows[above], c0[above]]))
     return (data.area - inside + extra) / data.area
 
 

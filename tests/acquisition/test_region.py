@@ -61,6 +61,34 @@ def test_region_cost_brute_force(scene):
     assert region_cost(shape, kin.rotations[k], kin.centers[k] + [0, 25, -10], data) > 0.3
 
 
+def test_region_cost_hidden_pixels_brute_force(scene):
+    """With ``hidden``, another part's pixels inside the silhouette above a
+    row count as background too, pixel by pixel; above row 0 nothing."""
+    from matplotlib.path import Path as MplPath
+
+    from hiatrack.acquisition.region import region_cost, row_sums, silhouette_px
+    from hiatrack.body.pose import PART_NAMES
+
+    model, pose, cams, labels = scene
+    kin = model.forward_kinematics(pose)
+    k = PART_NAMES.index("head")
+    shape = model.part_shape("head")
+    data = _regions(cams, labels, ["head"])["head"][0]
+    neck = labels[next(iter(labels))] == PART_NAMES.index("neck") + 1
+    c = kin.centers[k] - 40.0 * kin.rotations[k][:, 2]  # the head moved down into the neck
+    poly = silhouette_px(shape, kin.rotations[k], c, data.camera)
+    ys, xs = np.mgrid[0:SIZE[1], 0:SIZE[0]]
+    inside = MplPath(poly).contains_points(
+        np.stack([xs.ravel(), ys.ravel()], axis=1)).reshape(data.mask.shape)
+    plain = region_cost(shape, kin.rotations[k], c, data)
+    assert region_cost(shape, kin.rotations[k], c, data, hidden=(row_sums(neck), 0)) == plain
+    for y in (int(poly[:, 1].max()) - 1, SIZE[1]):
+        hidden = inside & neck & (ys < y)
+        assert hidden.sum() > 0
+        got = region_cost(shape, kin.rotations[k], c, data, hidden=(row_sums(neck), y))
+        assert abs(got - plain - hidden.sum() / data.area) <= 2.0 / data.area
+
+
 @given(st.floats(0.0, 80.0), st.floats(-180.0, 180.0))
 def test_swing_round_trip(elevation, abduction):
     from hiatrack.acquisition.region import limb_swing, swing_angles
