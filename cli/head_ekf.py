@@ -60,11 +60,11 @@ def _depths(ctx, param, values):
 def _by_model(value, motion_model):
     """The random-walk process noise of translation (mm) and rotation (deg)
     per frame: the option's value, else 0.5 with the constant-velocity model
-    and 2 with the identity model (the settings of
+    and 1 with the identity model (the settings of
     experiments/head_ekf_accuracy.py)."""
     if value is not None:
         return value
-    return 0.5 if motion_model == "velocity" else 2.0
+    return 0.5 if motion_model == "velocity" else 1.0
 
 
 def _camera_options(f):
@@ -138,10 +138,10 @@ def head_ekf():
                    "states after the α; see docs/head_ekf.md for when it helps).")
 @click.option("--sigma-translation", "sigma_translation_mm", type=_NONNEG, metavar="MM",
               help="Process noise of the translation per frame [default: 0.5 with --motion "
-                   "velocity, 2 with identity].")
+                   "velocity, 1 with identity].")
 @click.option("--sigma-rotation", "sigma_rotation_deg", type=_NONNEG, metavar="DEG",
               help="Process noise of the Euler increments per frame [default: 0.5 with "
-                   "--motion velocity, 2 with identity (about the turn per frame)].")
+                   "--motion velocity, 1 with identity].")
 @click.option("--sigma-velocity", "sigma_velocity_mm", type=_NONNEG, default=0.2,
               show_default=True, metavar="MM",
               help="--motion velocity: process noise of the velocity, mm/frame per frame.")

@@ -13,7 +13,7 @@ features close to the ears start at 1300 mm, all others at 1250 mm
 Two motion models, each with its settings of ``hiatrack head-ekf``:
 
 * ``identity``: §5.2's identity-plus-noise dynamics (the default,
-  ``--motion identity``: ``--sigma-rotation 2 --sigma-translation 2``);
+  ``--motion identity``: ``--sigma-rotation 1 --sigma-translation 1``);
 * ``velocity``: constant velocity (``--motion velocity``:
   ``--sigma-rotation 0.5 --sigma-translation 0.5``, velocity noise 0.1 deg
   and 0.2 mm per frame, initial velocity std 0.3 deg and 1 mm per frame).
@@ -60,8 +60,8 @@ ROOT = Path(__file__).resolve().parent.parent
 
 #: ``hiatrack head-ekf`` settings of each motion model (the CLI defaults).
 MODELS = {
-    "identity": dict(motion_model="identity", sigma_px=2.0, sigma_rotation_deg=2.0,
-                     sigma_translation_mm=2.0, iterations=3),
+    "identity": dict(motion_model="identity", sigma_px=2.0, sigma_rotation_deg=1.0,
+                     sigma_translation_mm=1.0, iterations=3),
     "velocity": dict(motion_model="velocity", sigma_px=2.0, sigma_rotation_deg=0.5,
                      sigma_translation_mm=0.5, sigma_angular_velocity_deg=0.1,
                      sigma_velocity_mm=0.2, angular_velocity_std_deg=0.3,
@@ -101,6 +101,33 @@ def attachment_accuracy(seq, start, res):
     dense = head_mesh(spec.shape, 240, 360).vertices
     d, _ = cKDTree(dense).query(x_true)
     return float(np.median(d)), float(np.percentile(d, 90))
+
+
+def pnp_rotation_max(seq, start, min_features=6):
+    """Worst per-frame rotation error (degrees) of ``cv2.solvePnP`` on the
+    noisy tracks given the *true* 3-D structure, started from the true pose
+    (frames ``start`` on with at least ``min_features`` features): a
+    reference for what one frame's tracks can tell at all."""
+    import cv2
+
+    from hiatrack.geometry import rotation_angle_deg
+
+    worst = 0.0
+    for t in range(start, seq.n_frames):
+        seen = np.all(np.isfinite(seq.uv[t]), axis=1)
+        if seen.sum() < min_features:
+            continue
+        # Levenberg-Marquardt from the true pose: the least-squares pose in
+        # the right basin
+        rvec0 = cv2.Rodrigues(seq.rotation[t])[0]
+        tvec0 = seq.translation[t].reshape(3, 1).copy()
+        ok, rvec, _ = cv2.solvePnP(seq.points_head[seen], seq.uv[t][seen], seq.spec.K, None,
+                                   rvec0, tvec0, useExtrinsicGuess=True,
+                                   flags=cv2.SOLVEPNP_ITERATIVE)
+        if ok:
+            R = cv2.Rodrigues(rvec)[0]
+            worst = max(worst, float(rotation_angle_deg(seq.rotation[t][None], R[None])[0]))
+    return worst
 
 
 def evaluate(seq, start, settings, attach=True):
@@ -147,8 +174,8 @@ def evaluate(seq, start, settings, attach=True):
                rot_rms=float(np.sqrt(np.mean(rot ** 2))), trans_max=float(trans.max()),
                status=res.message, diverged=res.diverged)
     if res.diverged:
-        out.update(ekf3d=np.nan, ba3d=np.nan, ekfz=np.nan, baz=np.nan,
-                   att_med=np.nan, att_p90=np.nan)
+        out.update(ekf3d=np.nan, ba3d=np.nan, ekfz=np.nan, baz=np.nan, floor3d=np.nan,
+                   ba_rot_max=np.nan, pnp_rot_max=np.nan, att_med=np.nan, att_p90=np.nan)
         return out
     t_first = res.translation - np.einsum("tij,j->ti", R_est, res.centre_camera)
     ba = bundle_adjust(uv, spec.focal_px, pp, fixed, R_est, t_first, P_ekf)
@@ -158,8 +185,14 @@ def evaluate(seq, start, settings, attach=True):
         d = (P - P_true)[use]
         return float(np.sqrt(np.mean(d[:, 2] ** 2 if depth_only else np.sum(d ** 2, axis=1))))
 
+    # eq. 5.2's floor: every point on the ray of its (noisy) first-frame
+    # image position, at its true depth
+    P_ray = np.column_stack([uv[0] - pp, np.full(len(uv[0]), spec.focal_px)]) \
+        * (P_true[:, 2] / spec.focal_px)[:, None]
     out.update(ekf3d=rms(P_ekf), ba3d=rms(ba.points), ekfz=rms(P_ekf, True),
-               baz=rms(ba.points, True))
+               baz=rms(ba.points, True), floor3d=rms(P_ray),
+               ba_rot_max=float(rotation_angle_deg(R_true, ba.rotation).max()),
+               pnp_rot_max=pnp_rotation_max(seq, start))
     out["att_med"], out["att_p90"] = attachment_accuracy(seq, start, res) if attach \
         else (np.nan, np.nan)
     return out
@@ -194,7 +227,7 @@ def main(argv=None) -> int:
     print(f"{'Δn':>3} {'model':>8} {'seed':>4} {'conv':>4} {'α err%':>6} {'resid%':>6} "
           f"{'rot max':>7} {'rot rms':>7} {'t max%':>6} {'EKF 3D':>6} {'BA 3D':>6} "
           f"{'ratio':>5} {'EKF z':>6} {'BA z':>6} {'ratio':>5} {'att med':>7} {'att p90':>7}"
-          f"  status")
+          f" {'BA rot':>6} {'PnP rot':>7} {'floor':>5}  status")
     rows = {}
     for dn in (float(v) for v in args.noise.split(",")):
         seqs = [synthesize_head_sequence(
@@ -211,7 +244,8 @@ def main(argv=None) -> int:
                       f"{r['rot_max']:7.2f} {r['rot_rms']:7.2f} {100 * r['trans_max']:6.2f} "
                       f"{r['ekf3d']:6.2f} {r['ba3d']:6.2f} {_ratio(r['ekf3d'], r['ba3d'])} "
                       f"{r['ekfz']:6.2f} {r['baz']:6.2f} {_ratio(r['ekfz'], r['baz'])} "
-                      f"{r['att_med']:7.2f} {r['att_p90']:7.2f}  {r['status']}", flush=True)
+                      f"{r['att_med']:7.2f} {r['att_p90']:7.2f} {r['ba_rot_max']:6.2f} "
+                      f"{r['pnp_rot_max']:7.2f} {r['floor3d']:5.2f}  {r['status']}", flush=True)
     print()
     ok = True
 
@@ -247,6 +281,14 @@ def main(argv=None) -> int:
             verdict("Δn=3 the same in depth only, worst seed",
                     float(np.max([r["ekfz"] / r["baz"] for r in r3])), 1.5, ".2f", "x",
                     judged=False)
+        if r3 and model == models[0]:
+            print("  (reference) Δn=3 worst-frame rotation error of the bundle adjustment: "
+                  f"{np.nanmax([r['ba_rot_max'] for r in r3]):.2f} deg; of cv2.solvePnP "
+                  "given the true structure: "
+                  f"{np.nanmax([r['pnp_rot_max'] for r in r3]):.2f} deg (worst seed)")
+            print("  (reference) Δn=3 eq. 5.2's floor, points on their noisy first-frame "
+                  "rays at the true depths, 3-D RMS / bundle adjustment's: "
+                  f"{np.nanmax([r['floor3d'] / r['ba3d'] for r in r3]):.2f}x (worst seed)")
         for dn in (0.0, 3.0):
             rr = rows.get((dn, model))
             if rr and not args.no_attach:
