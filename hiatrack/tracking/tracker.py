@@ -25,13 +25,20 @@ import logging
 
 import numpy as np
 
-from hiatrack.body.pose import N_POSE
+from hiatrack.body.pose import N_POSE, POSE_INDEX, rest_pose
 from hiatrack.errors import HiatrackError
 from hiatrack.tracking.config import SearchStage, TrackConfig
 from hiatrack.tracking.evaluate import StageEvaluator, final_scores
 from hiatrack.tracking.search import best_first
 
 TRACKED, INITIALIZED, LOST = 0, 1, 2
+
+#: Turns (degrees of torso twist) of :meth:`Tracker.bootstrap_people`'s
+#: facing check.
+PEOPLE_FACING_TURNS = (90.0, 180.0, 270.0)
+#: The fine refinement of :meth:`Tracker.facing_check`: coarse-to-fine
+#: passes and the budgets' factor.
+FINE_PASSES, FINE_BUDGET = 4, 2.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -60,6 +67,16 @@ class FrameEstimate:
     predicted: np.ndarray
     analyses: tuple
     predicted_views: tuple
+
+
+def facing_angle_deg(a, b) -> float:
+    """Angle (degrees) between the torso's forward directions of two poses."""
+    from hiatrack.body.euler import euler_zyz_to_matrix
+
+    i = [POSE_INDEX[n] for n in ("torso_abduction", "torso_elevation", "torso_twist")]
+    fa, fb = (euler_zyz_to_matrix(*np.radians(np.asarray(p, np.float64)[i]))[:, 0]
+              for p in (a, b))
+    return float(np.degrees(np.arccos(np.clip(fa @ fb, -1.0, 1.0))))
 
 
 class Tracker:
@@ -256,54 +273,86 @@ class Tracker:
             chosen.append(ranked[0])
         # The same facings with the limbs at rest: a grid pose a coarse step
         # off can hold the search in a wrong fit that the rest pose avoids.
-        from hiatrack.body.pose import rest_pose
-
         for _, _, trial in best_fits:
             resting = trial.copy()
             resting[person, 6:] = rest_pose()[6:]
             chosen.append((self._score(plain, resting)[person], -1, resting))
-        # The refining search starts with a "facing" stage: the torso twist
-        # alone within ±30°, scored on the torso-head outline. In the arms
-        # stage a twist step drags both arms off their edges, so from 15°
-        # off the search fits the arms to the wrong facing instead.
+        best = None
+        for before, _, trial in chosen:
+            pose, score, n = self._refine(plain, trial, person, before, rounds=rounds)
+            evaluations += n
+            if best is None or score < best[0]:
+                best = (score, pose)
+        return best[1], evaluations, "ok"
+
+    def _refine(self, plain, poses, person: int, score: float, *, rounds: int = 3,
+                fine: bool = False):
+        """The bootstrap's refining search of ``person`` from ``poses`` (K,
+        22), whose score is ``score``: a "facing" stage (the torso twist
+        alone within ±30°, scored on the torso-head outline) and then the
+        decomposed search, repeated while the score improves by more than
+        1 % (``rounds`` searches at most). ``fine``: :data:`FINE_PASSES`
+        coarse-to-fine passes with :data:`FINE_BUDGET` times the budgets
+        (the default's finest steps, 2.5 cm and 2.5°, leave a start 15 mm
+        off and scored as a worse fit than a wrong facing's).
+
+        Returns
+        -------
+        pose : (22,) float64
+        score : float
+        evaluations : int
+        """
+        # In the arms stage a twist step drags both arms off their edges, so
+        # from 15° off the search would fit the arms to the wrong facing;
+        # the facing stage turns the torso first.
         search = dataclasses.replace(self.config.search,
                                      bounds={"torso_twist": 30.0, **self.config.search.bounds})
         stages = (SearchStage("facing", ("torso_twist",), 26),) + tuple(search.stages)
-        best = None
-        for before, _, trial in chosen:
-            trial, score = trial.copy(), before
-            for _ in range(rounds):  # searched again while it improves
-                analyses, scene = self.reanalyze(plain, trial)
-                pose, n = self.search(scene, trial, person, analyses=analyses, stages=stages,
-                                      search=search)
-                evaluations += n
-                moved = trial.copy()
-                moved[person] = pose
-                new = self._score(plain, moved)[person]
-                if new >= score:
-                    break
-                improved, trial, score = score - new, moved, new
-                if improved < 0.01 * score:
-                    break
-            logging.getLogger(__name__).debug(
-                "bootstrap person %d: start %s score %.3f -> %.3f", person,
-                np.round(trial[person][:6], 1), before, score)
-            if best is None or score < best[0]:
-                best = (score, trial[person])
-        return best[1], evaluations, "ok"
+        if fine:
+            search = dataclasses.replace(search, passes=FINE_PASSES)
+            stages = tuple(dataclasses.replace(s, budget=int(round(FINE_BUDGET * s.budget)))
+                           for s in stages)
+        trial, before, evaluations = np.array(poses, np.float64), score, 0
+        for _ in range(rounds):  # searched again while it improves
+            analyses, scene = self.reanalyze(plain, trial)
+            pose, n = self.search(scene, trial, person, analyses=analyses, stages=stages,
+                                  search=search)
+            evaluations += n
+            moved = trial.copy()
+            moved[person] = pose
+            new = self._score(plain, moved)[person]
+            if new >= score:
+                break
+            improved, trial, score = score - new, moved, new
+            if improved < 0.01 * score:
+                break
+        logging.getLogger(__name__).debug(
+            "bootstrap person %d: start %s score %.3f -> %.3f", person,
+            np.round(trial[person][:6], 1), before, score)
+        return trial[person].copy(), float(score), evaluations
 
     def _score(self, analyses, poses) -> np.ndarray:
         """(K,) final scores of ``poses`` with the edges assigned to them."""
         _, scene = self.reanalyze(analyses, poses)
         return final_scores(self.synth, scene, poses, self.config.chamfer)
 
-    def bootstrap_people(self, images, backgrounds, *, rng=None):
+    def bootstrap_people(self, images, backgrounds, *, rng=None,
+                         turns=PEOPLE_FACING_TURNS):
         """First poses of all ``n_people`` from the images: the people are
         found on the floor (:func:`~hiatrack.tracking.bootstrap.locate_people`),
         each view's foreground is split between them, and each is
         bootstrapped in turn (:meth:`bootstrap`) with the others at their
         rough or bootstrapped poses, so that they occlude each other in the
         synthesis.
+
+        Then a facing check per person (:meth:`facing_check`), with
+        everybody at their bootstrapped poses: the person turned by each of
+        ``turns`` (degrees of torso twist, limbs at rest) and refined on the
+        whole foreground; the best turn and the bootstrapped pose are
+        refined finely, and the lower score wins. Those checked before
+        someone turned (by more than 45°) are checked once more. Bootstrapped while the others
+        stood at rest on their share of the foreground, people facing each
+        other are easily fitted facing sideways or away.
 
         Returns
         -------
@@ -325,7 +374,6 @@ class Tracker:
             return None, np.zeros(self.n_people, np.int64), (
                 f"found {len(found.positions)} of {self.n_people} people on the floor")
         shares = split_foreground(masks, self.cameras, found.positions, height_mm=height)
-        from hiatrack.body.pose import rest_pose
 
         poses = np.stack([rest_pose((x, y, self.model(k).standing_root_z()))
                           for k, (x, y) in enumerate(found.positions)])
@@ -337,7 +385,56 @@ class Tracker:
             if pose is None:
                 return None, evaluations, f"person {k}: {how}"
             poses[k] = pose
+        pending = list(range(self.n_people if self.n_people > 1 else 0))
+        for _ in range(2):  # again for those checked before someone turned
+            turned = []
+            for k in pending:
+                pose, n = self.facing_check(plain, poses, k, turns=turns)
+                evaluations[k] += n
+                if facing_angle_deg(pose, poses[k]) > 45.0:
+                    turned.append(k)
+                poses[k] = pose
+            pending = [k for k in range(self.n_people) if turned and k < max(turned)]
+            if not pending:
+                break
         return poses, evaluations, "ok"
+
+    def facing_check(self, analyses, poses, person: int, *, turns=PEOPLE_FACING_TURNS):
+        """``person`` turned by each of ``turns`` (degrees of torso twist,
+        the limbs at rest) and refined (:meth:`_refine`) with the others at
+        ``poses`` (K, 22), on ``analyses`` (views analysed without a
+        prediction); the best turn and the current pose are then refined
+        finely (``fine=True``) and the lower score wins.
+
+        Returns
+        -------
+        pose : (22,) float64
+        evaluations : int
+        """
+        poses = np.array(poses, np.float64)
+        twist = POSE_INDEX["torso_twist"]
+        turned, evaluations = None, 0
+        for turn in turns:
+            trial = poses.copy()
+            trial[person, twist] = (trial[person, twist] + turn + 180.0) % 360.0 - 180.0
+            trial[person, 6:] = rest_pose()[6:]
+            pose, score, n = self._refine(analyses, trial, person,
+                                          self._score(analyses, trial)[person])
+            evaluations += n + 1
+            if turned is None or score < turned[0]:
+                turned = (score, pose)
+        # The current fit had the whole bootstrap, a turn only one
+        # refinement: compared after the same fine refinement each.
+        best = None
+        for pose in [poses[person]] + ([] if turned is None else [turned[1]]):
+            trial = poses.copy()
+            trial[person] = pose
+            pose, score, n = self._refine(analyses, trial, person,
+                                          self._score(analyses, trial)[person], fine=True)
+            evaluations += n + 1
+            if best is None or score < best[0]:
+                best = (score, pose)
+        return best[1], evaluations
 
     def step(self, images, backgrounds, predicted, recent_scores=None) -> FrameEstimate:
         """Track one frame from a prediction.

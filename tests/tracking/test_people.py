@@ -67,3 +67,88 @@ def test_with_foreground_replaces_only_the_mask(handshake):
     b = with_foreground([a], [np.zeros_like(masks[0])])[0]
     assert not b.foreground.mask.any() and b.edges is a.edges
     np.testing.assert_array_equal(b.foreground.difference, a.foreground.difference)
+
+
+def test_the_facing_check_compares_the_best_turn_and_the_fit_after_a_fine_refinement(
+        handshake, monkeypatch):
+    """The logic of Tracker.facing_check, with a stand-in refinement whose
+    score depends on the facing only: every turn starts with the limbs at
+    rest and the twist wrapped; the best turn and the current fit are then
+    refined finely, and the lower fine score wins (experiments/
+    tracking_on_recordings.py measures what it does on handshake)."""
+    from hiatrack.body.pose import POSE_INDEX
+    from hiatrack.tracking.tracker import Tracker
+
+    rec, t, _, _ = handshake
+    tracker = Tracker(rec.model, rec.rig.cameras, n_people=2)
+    twist = POSE_INDEX["torso_twist"]
+    calls = []
+
+    def refine(plain, poses, person, score, *, rounds=3, fine=False):
+        pose = np.array(poses[person])
+        calls.append((pose.copy(), fine))
+        # coarse: 90° scores best; fine: the current fit (10°) at 0.7, -170° at 0.5
+        coarse = {100.0: 1.2, -170.0: 1.5, -80.0: 1.4}
+        fine_score = {10.0: 0.7, -170.0: 0.5, 100.0: 0.6}
+        value = (fine_score if fine else coarse)[round(float(pose[twist]), 6)]
+        return pose, value, 10
+
+    monkeypatch.setattr(tracker, "_refine", refine)
+    monkeypatch.setattr(tracker, "_score", lambda analyses, poses: np.ones(len(poses)))
+    poses = rec.poses[t].copy()
+    poses[0, twist] = 10.0
+    poses[0, 6:] = 7.0
+    pose, n = tracker.facing_check([], poses, 0)
+    coarse = [p for p, f in calls if not f]
+    assert [float(p[twist]) for p in coarse] == [100.0, -170.0, -80.0]
+    assert all(np.all(p[6:] == 0.0) for p in coarse)
+    fine = [float(p[twist]) for p, f in calls if f]
+    assert fine == [10.0, 100.0]  # the current fit and the best coarse turn
+    assert float(pose[twist]) == 100.0 and n == 5 * 11
+
+
+def test_facing_angle_is_the_heading_difference():
+    from hiatrack.body.pose import POSE_INDEX
+    from hiatrack.tracking.tracker import facing_angle_deg
+
+    a = np.zeros(22)
+    b = a.copy()
+    b[POSE_INDEX["torso_twist"]] = 180.0
+    assert facing_angle_deg(a, b) == pytest.approx(180.0)
+    # upright, abduction and twist turn about the same vertical axis
+    b[POSE_INDEX["torso_abduction"]], b[POSE_INDEX["torso_twist"]] = 70.0, -70.0
+    assert facing_angle_deg(a, b) == pytest.approx(0.0, abs=1e-6)
+    b[POSE_INDEX["torso_twist"]] = -20.0
+    assert facing_angle_deg(a, b) == pytest.approx(50.0)
+
+
+def test_bootstrap_people_checks_again_those_checked_before_someone_turned(monkeypatch):
+    """With stand-ins for the per-person bootstrap and the facing check:
+    person 1 turns in the first sweep, so person 0 (checked before, while
+    person 1 stood wrong) is checked once more, and nobody a third time."""
+    from hiatrack.body.pose import POSE_INDEX
+    from hiatrack.tracking.tracker import Tracker
+
+    rec = load_recording("handshake")
+    images = [rec.frame(c, 0) for c in rec.rig.names]
+    backgrounds = [rec.backgrounds[c] for c in rec.rig.names]
+    tracker = Tracker(rec.model, rec.rig.cameras, n_people=2)
+    twist = POSE_INDEX["torso_twist"]
+    monkeypatch.setattr(tracker, "bootstrap",
+                        lambda images, bgs, poses, k, **kw: (np.asarray(poses)[k].copy(), 5, "ok"))
+    checks = []
+
+    def check(plain, poses, person, *, turns):
+        checks.append((person, np.asarray(poses)[:, twist].copy()))
+        pose = np.asarray(poses)[person].copy()
+        if person == 1 and len(checks) == 2:
+            pose[twist] = 180.0
+        return pose, 7
+
+    monkeypatch.setattr(tracker, "facing_check", check)
+    poses, evaluations, status = tracker.bootstrap_people(images, backgrounds)
+    assert status == "ok"
+    assert [k for k, _ in checks] == [0, 1, 0]
+    np.testing.assert_array_equal(checks[2][1], [0.0, 180.0])  # person 1 turned by then
+    assert poses[1, twist] == 180.0
+    np.testing.assert_array_equal(evaluations, [5 + 7 + 7, 5 + 7])
