@@ -350,9 +350,10 @@ class Tracker:
         ``turns`` (degrees of torso twist, limbs at rest) and refined on the
         whole foreground; the best turn and the bootstrapped pose are
         refined finely, and the lower score wins. Those checked before
-        someone turned (by more than 45°) are checked once more. Bootstrapped while the others
-        stood at rest on their share of the foreground, people facing each
-        other are easily fitted facing sideways or away.
+        someone turned (by more than 45°) are checked once more.
+        Bootstrapped while the others stood at rest on their share of the
+        foreground, people facing each other are easily fitted facing
+        sideways or away.
 
         Returns
         -------
