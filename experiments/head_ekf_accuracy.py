@@ -40,8 +40,12 @@ level Δn, model and seed (every seed, none left out):
 
 Then the acceptance lines of issue 9 for each model; the exit status is
 that of the default model (``identity``), the other's lines are printed as
-"(extra)". Noise-free tracks are the same for every seed: Δn = 0 runs seed
-0 only.
+"(extra)". Then reference lines for Δn = 3 (what the tracks can tell at
+all): the worst-frame rotation error of the bundle adjustment, of
+``cv2.solvePnP`` given the true structure, and of the same filter started
+from the true structure (every depth true, std 2 mm); and eq. 5.2's floor
+for the structure. Noise-free tracks are the same for every seed: Δn = 0
+runs seed 0 only.
 
 Usage: python experiments/head_ekf_accuracy.py [--seeds N] [--noise 0,3]
            [--focal F] [--models identity,velocity] [--no-attach]
@@ -72,6 +76,8 @@ DEFAULT_MODEL = "identity"
 FIXED = "l_eye_outer"
 EAR_FEATURES = ("mark_ear_r", "mark_ear_l")
 BA_EXACT_MM = 0.05
+#: Initial depth std (mm) of the reference run started from the true structure.
+TRUE_DEPTH_STD_MM = 2.0
 
 
 def attachment_accuracy(seq, start, res):
@@ -146,6 +152,12 @@ def evaluate(seq, start, settings, attach=True):
                     feature_depths_mm=tuple((names.index(n), 1300.0) for n in EAR_FEATURES),
                     centre_depth_mm=1300.0, **settings)
     res = run_filter(uv - pp, np.arange(start, seq.n_frames), cfg)
+    # Reference: the same filter started from the true structure (every
+    # depth true, std TRUE_DEPTH_STD_MM): what the motion estimate is worth
+    # without the structure to learn.
+    known = dataclasses.replace(cfg, alpha_std_mm=TRUE_DEPTH_STD_MM, feature_depths_mm=tuple(
+        (i, float(depth_true[i])) for i in range(len(names)) if i != fixed))
+    res_known = run_filter(uv - pp, np.arange(start, seq.n_frames), known)
     n_seen = np.sum(np.all(np.isfinite(uv), axis=2), axis=0)
     judged = (res.anchor_frame == 0) & (n_seen >= 5)
     ok = np.isfinite(res.beta)
@@ -163,6 +175,8 @@ def evaluate(seq, start, settings, attach=True):
     R_est = res.rotation_matrices()
     rot = rotation_angle_deg(R_true, R_est)
     rot = np.where(ok, rot, 180.0)  # a diverged frame counts as lost
+    rot_known = np.where(np.isfinite(res_known.beta),
+                         rotation_angle_deg(R_true, res_known.rotation_matrices()), 180.0)
     c0 = seq.translation[start]
     c_est = np.einsum("tij,j->ti", R_est, c0 - res.centre_camera) + res.translation
     c_true = seq.translation[start:]
@@ -172,7 +186,8 @@ def evaluate(seq, start, settings, attach=True):
     P_ekf = res.points_head + res.centre_camera
     out = dict(conv=conv, alpha_rel=alpha_rel, resid=resid, rot_max=float(rot.max()),
                rot_rms=float(np.sqrt(np.mean(rot ** 2))), trans_max=float(trans.max()),
-               status=res.message, diverged=res.diverged)
+               known_rot_max=float(rot_known.max()), status=res.message,
+               diverged=res.diverged)
     if res.diverged:
         out.update(ekf3d=np.nan, ba3d=np.nan, ekfz=np.nan, baz=np.nan, floor3d=np.nan,
                    ba_rot_max=np.nan, pnp_rot_max=np.nan, att_med=np.nan, att_p90=np.nan)
@@ -286,6 +301,9 @@ def main(argv=None) -> int:
                   f"{np.nanmax([r['ba_rot_max'] for r in r3]):.2f} deg; of cv2.solvePnP "
                   "given the true structure: "
                   f"{np.nanmax([r['pnp_rot_max'] for r in r3]):.2f} deg (worst seed)")
+            print("  (reference) Δn=3 worst-frame rotation error of the EKF started from the "
+                  f"true structure (depth std {TRUE_DEPTH_STD_MM:g} mm), per seed: "
+                  + " ".join(f"{r['known_rot_max']:.2f}" for r in r3) + " deg")
             print("  (reference) Δn=3 eq. 5.2's floor, points on their noisy first-frame "
                   "rays at the true depths, 3-D RMS / bundle adjustment's: "
                   f"{np.nanmax([r['floor3d'] / r['ba3d'] for r in r3]):.2f}x (worst seed)")
