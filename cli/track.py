@@ -39,7 +39,9 @@ def _frames(ctx, param, value):
                                  "errors.")
 @click.option("--people", type=click.IntRange(min=1), default=1, show_default=True,
               help="People to track, all synthesized together (occlusion between them is "
-                   "modelled).")
+                   "modelled). Without --init-pose they are found on the floor and bootstrapped "
+                   "in turn, each one's facing checked, and a close other facing tracked over "
+                   "the first frames beside it (config facing_frames, docs/tracking.md).")
 @click.option("--init-pose", default=None,
               help="First-frame poses instead of the bootstrap: a track file (its first row), or "
                    "per person 22 numbers or name=value pairs, people separated by ';'.")

@@ -259,10 +259,21 @@ def run_track(recording, model_path, out, *, calibration=None, config=None, n_pe
                     if init_pose is not None:
                         predicted = init_pose
                     elif n_people > 1:
-                        predicted, boot_eval, how = tracker.bootstrap_people(images, bgs)
+                        predicted, boot_eval, how, others = tracker.bootstrap_people(images, bgs)
                         if predicted is None:
                             raise HiatrackError(f"frame {t}: cannot start from the images "
                                                 f"({how}); give --init-pose")
+                        if others and config.facing_frames:
+                            ahead = [f for f in (_read_frame(layout, u, skip_bad_frames)
+                                                 for u in range(t, min(t + config.facing_frames,
+                                                                       stop)))
+                                     if f is not None]
+                            predicted, n_ahead, switched = tracker.settle_facings(
+                                ahead, bgs, predicted, others)
+                            boot_eval = boot_eval + n_ahead
+                            for k in switched:
+                                log.info("person %d: the other facing fits the first %d frames "
+                                         "better; started from it", k, len(ahead))
                     else:
                         pose, n, how = tracker.bootstrap(images, bgs, np.zeros((1, 22)), 0)
                         if pose is None:

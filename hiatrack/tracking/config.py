@@ -11,6 +11,8 @@ TOML layout (every key optional; unknown keys are rejected)::
 
     prediction = "constant"        # or "velocity", "acceleration"
     prediction_window = 4          # T of the constant-acceleration fit
+    facing_frames = 4              # several people: frames a close other facing is followed
+    facing_margin = 1.25           # ... when its score is within this factor of the best's
     [search]
     angle_step = 5.0
     angle_bound = 15.0
@@ -248,6 +250,14 @@ class TrackConfig:
         polynomial fitted to the last ``prediction_window`` states,
         extrapolated (:func:`~hiatrack.tracking.predict.predict`).
     prediction_window : int
+    facing_frames : int
+        Several people bootstrapped: a person's other facing from the
+        facing check (:meth:`~hiatrack.tracking.tracker.Tracker.
+        bootstrap_people`) whose score is within ``facing_margin`` times
+        the winner's is tracked over this many first frames beside it, and
+        the lower mean score decides (:meth:`~hiatrack.tracking.tracker.
+        Tracker.settle_facings`); 0 turns this off.
+    facing_margin : float
     """
 
     search: SearchConfig = SearchConfig()
@@ -256,6 +266,8 @@ class TrackConfig:
     lost: LostConfig = LostConfig()
     prediction: str = "constant"
     prediction_window: int = 4
+    facing_frames: int = 4
+    facing_margin: float = 1.25
 
     def __post_init__(self):
         if self.prediction not in PREDICTIONS:
@@ -264,6 +276,10 @@ class TrackConfig:
         if not (isinstance(self.prediction_window, int) and self.prediction_window >= 3):
             raise HiatrackError("prediction_window must be an integer >= 3 (a parabola needs 3 "
                                 "states)")
+        if not (isinstance(self.facing_frames, int) and self.facing_frames >= 0):
+            raise HiatrackError("facing_frames must be an integer >= 0")
+        if not self.facing_margin >= 1.0:
+            raise HiatrackError("facing_margin must be >= 1")
 
 
 def _dataclass_from(cls, table: dict, where: str, **converters):
@@ -324,6 +340,7 @@ def config_to_dict(config: TrackConfig) -> dict:
     analysis = dataclasses.asdict(config.analysis)
     analysis["foreground"] = {k: v for k, v in analysis["foreground"].items() if v is not None}
     out = {"prediction": config.prediction, "prediction_window": config.prediction_window,
+           "facing_frames": config.facing_frames, "facing_margin": config.facing_margin,
            "search": search,
            "chamfer": {k: v for k, v in dataclasses.asdict(config.chamfer).items()
                        if v is not None},

@@ -69,6 +69,17 @@ class FrameEstimate:
     predicted_views: tuple
 
 
+@dataclasses.dataclass(frozen=True, eq=False)
+class FacingAlternative:
+    """The other facing of a person's facing check: its pose, its fine
+    score and the winner's."""
+
+    person: int
+    pose: np.ndarray
+    score: float
+    best_score: float
+
+
 def facing_angle_deg(a, b) -> float:
     """Angle (degrees) between the torso's forward directions of two poses."""
     from hiatrack.body.euler import euler_zyz_to_matrix
@@ -360,6 +371,9 @@ class Tracker:
         poses : (K, 22) float64 or None (fewer people found than tracked)
         evaluations : (K,) int64
         status : str
+        alternatives : tuple of FacingAlternative
+            Per person checked, the other facing of the last check, when it
+            faces more than 45° away (for :meth:`settle_facings`).
         """
         from hiatrack.imaging.analysis import analyze_view
         from hiatrack.tracking.bootstrap import head_top_height, locate_people, split_foreground
@@ -373,7 +387,7 @@ class Tracker:
         found = locate_people(masks, self.cameras, self.n_people, height_mm=height)
         if len(found.positions) < self.n_people:
             return None, np.zeros(self.n_people, np.int64), (
-                f"found {len(found.positions)} of {self.n_people} people on the floor")
+                f"found {len(found.positions)} of {self.n_people} people on the floor"), ()
         shares = split_foreground(masks, self.cameras, found.positions, height_mm=height)
 
         poses = np.stack([rest_pose((x, y, self.model(k).standing_root_z()))
@@ -384,21 +398,24 @@ class Tracker:
                                           foreground=shares[k], plain=plain)
             evaluations[k] = n
             if pose is None:
-                return None, evaluations, f"person {k}: {how}"
+                return None, evaluations, f"person {k}: {how}", ()
             poses[k] = pose
         pending = list(range(self.n_people if self.n_people > 1 else 0))
+        others = {}
         for _ in range(2):  # again for those checked before someone turned
             turned = []
             for k in pending:
-                pose, n = self.facing_check(plain, poses, k, turns=turns)
+                pose, n, other = self.facing_check(plain, poses, k, turns=turns)
                 evaluations[k] += n
                 if facing_angle_deg(pose, poses[k]) > 45.0:
                     turned.append(k)
                 poses[k] = pose
+                others[k] = other
             pending = [k for k in range(self.n_people) if turned and k < max(turned)]
             if not pending:
                 break
-        return poses, evaluations, "ok"
+        return poses, evaluations, "ok", tuple(others[k] for k in sorted(others)
+                                               if others[k] is not None)
 
     def facing_check(self, analyses, poses, person: int, *, turns=PEOPLE_FACING_TURNS):
         """``person`` turned by each of ``turns`` (degrees of torso twist,
@@ -411,6 +428,9 @@ class Tracker:
         -------
         pose : (22,) float64
         evaluations : int
+        alternative : FacingAlternative or None
+            The loser of the fine comparison, when it faces more than 45°
+            away from the winner.
         """
         poses = np.array(poses, np.float64)
         twist = POSE_INDEX["torso_twist"]
@@ -426,18 +446,90 @@ class Tracker:
                 turned = (score, pose)
         # The current fit had the whole bootstrap, a turn only one
         # refinement: compared after the same fine refinement each.
-        best = None
+        fits = []
         for pose in [poses[person]] + ([] if turned is None else [turned[1]]):
             trial = poses.copy()
             trial[person] = pose
             pose, score, n = self._refine(analyses, trial, person,
                                           self._score(analyses, trial)[person], fine=True)
             evaluations += n + 1
-            if best is None or score < best[0]:
-                best = (score, pose)
-        return best[1], evaluations
+            fits.append((score, pose))
+        fits.sort(key=lambda f: f[0])
+        best = fits[0]
+        other = None
+        if len(fits) > 1 and facing_angle_deg(fits[1][1], best[1]) > 45.0:
+            other = FacingAlternative(person, fits[1][1], fits[1][0], best[0])
+        return best[1], evaluations, other
 
-    def step(self, images, backgrounds, predicted, recent_scores=None) -> FrameEstimate:
+    def settle_facings(self, frames, backgrounds, poses, alternatives):
+        """Choose between each person's facing and its close alternative
+        by tracking both over the first frames.
+
+        One frame's edges hardly tell a body's front from its back where
+        its limbs are nearly straight (the model is front-back symmetric
+        but for the bending of elbows and knees); a few frames of movement
+        do. Every alternative whose score is within ``facing_margin`` of
+        the winner's (:class:`FacingAlternative`, from
+        :meth:`bootstrap_people`) is tracked over ``frames`` with the
+        others at ``poses``, and so are ``poses`` themselves; a person
+        takes the alternative when its mean score over the frames is lower.
+        The lost test is off meanwhile.
+
+        Parameters
+        ----------
+        frames : sequence of (sequence of (H, W, 3) uint8)
+            The first frames' images, one list per frame.
+        backgrounds : sequence of (H, W, 3) uint8
+        poses : (K, 22) float
+            The bootstrapped poses (of the first frame).
+        alternatives : sequence of FacingAlternative
+
+        Returns
+        -------
+        poses : (K, 22) float64
+            The chosen first poses.
+        evaluations : (K,) int64
+        switched : list of int
+            The people who took their alternative.
+        """
+        from hiatrack.tracking.predict import predict
+
+        poses = np.array(poses, np.float64).reshape(self.n_people, N_POSE)
+        evaluations = np.zeros(self.n_people, np.int64)
+        close = [a for a in alternatives
+                 if a.score <= self.config.facing_margin * a.best_score]
+        if not close or not len(frames):
+            return poses, evaluations, []
+
+        def follow(start):
+            history, scores = [start], []
+            for images in frames:
+                predicted = np.stack([predict(np.array([h[k] for h in history]),
+                                              mode=self.config.prediction,
+                                              window=self.config.prediction_window)
+                                      for k in range(self.n_people)])
+                est = self.step(images, backgrounds, predicted, check_lost=False)
+                history.append(est.poses)
+                scores.append(est.scores)
+                evaluations[:] += est.evaluations
+            return np.mean(scores, axis=0)
+
+        base = follow(poses)
+        chosen, switched = poses.copy(), []
+        for alt in close:
+            trial = poses.copy()
+            trial[alt.person] = alt.pose
+            mean = follow(trial)
+            logging.getLogger(__name__).debug(
+                "facing of person %d over %d frames: %.3f, other facing %.3f", alt.person,
+                len(frames), base[alt.person], mean[alt.person])
+            if mean[alt.person] < base[alt.person]:
+                chosen[alt.person] = alt.pose
+                switched.append(alt.person)
+        return chosen, evaluations, switched
+
+    def step(self, images, backgrounds, predicted, recent_scores=None, *,
+             check_lost: bool = True) -> FrameEstimate:
         """Track one frame from a prediction.
 
         Parameters
@@ -446,6 +538,8 @@ class Tracker:
         predicted : (K, 22) float
         recent_scores : sequence of (n,) float per person, optional
             Scores of the person's recent tracked frames (lost test).
+        check_lost : bool, keyword-only
+            Run the lost test (and re-bootstrap a lost person).
         """
         predicted = np.array(predicted, np.float64).reshape(self.n_people, N_POSE)
         analyses, scene, views = self.analyze(images, backgrounds, predicted)
@@ -464,7 +558,7 @@ class Tracker:
         lost = self.config.lost
         for person in range(self.n_people):
             recent = [] if recent_scores is None else list(recent_scores[person])
-            if not lost.enabled or not self._is_lost(scores[person], recent):
+            if not (check_lost and lost.enabled) or not self._is_lost(scores[person], recent):
                 continue
             status[person] = LOST
             pose, n, how = self.bootstrap(images, backgrounds, poses, person,

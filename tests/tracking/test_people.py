@@ -98,13 +98,16 @@ def test_the_facing_check_compares_the_best_turn_and_the_fit_after_a_fine_refine
     poses = rec.poses[t].copy()
     poses[0, twist] = 10.0
     poses[0, 6:] = 7.0
-    pose, n = tracker.facing_check([], poses, 0)
+    pose, n, other = tracker.facing_check([], poses, 0)
     coarse = [p for p, f in calls if not f]
     assert [float(p[twist]) for p in coarse] == [100.0, -170.0, -80.0]
     assert all(np.all(p[6:] == 0.0) for p in coarse)
     fine = [float(p[twist]) for p, f in calls if f]
     assert fine == [10.0, 100.0]  # the current fit and the best coarse turn
     assert float(pose[twist]) == 100.0 and n == 5 * 11
+    # the loser, 90° away, is the alternative
+    assert other.person == 0 and float(other.pose[twist]) == 10.0
+    assert (other.score, other.best_score) == (0.7, 0.6)
 
 
 def test_facing_angle_is_the_heading_difference():
@@ -127,7 +130,7 @@ def test_bootstrap_people_checks_again_those_checked_before_someone_turned(monke
     person 1 turns in the first sweep, so person 0 (checked before, while
     person 1 stood wrong) is checked once more, and nobody a third time."""
     from hiatrack.body.pose import POSE_INDEX
-    from hiatrack.tracking.tracker import Tracker
+    from hiatrack.tracking.tracker import FacingAlternative, Tracker
 
     rec = load_recording("handshake")
     images = [rec.frame(c, 0) for c in rec.rig.names]
@@ -143,12 +146,58 @@ def test_bootstrap_people_checks_again_those_checked_before_someone_turned(monke
         pose = np.asarray(poses)[person].copy()
         if person == 1 and len(checks) == 2:
             pose[twist] = 180.0
-        return pose, 7
+        other = FacingAlternative(person, pose, 1.0, 0.9) if person == 0 else None
+        return pose, 7, other
 
     monkeypatch.setattr(tracker, "facing_check", check)
-    poses, evaluations, status = tracker.bootstrap_people(images, backgrounds)
+    poses, evaluations, status, others = tracker.bootstrap_people(images, backgrounds)
     assert status == "ok"
+    assert [a.person for a in others] == [0]  # the last check's, once per person
     assert [k for k, _ in checks] == [0, 1, 0]
     np.testing.assert_array_equal(checks[2][1], [0.0, 180.0])  # person 1 turned by then
     assert poses[1, twist] == 180.0
     np.testing.assert_array_equal(evaluations, [5 + 7 + 7, 5 + 7])
+
+
+def test_settle_facings_tracks_close_alternatives_and_keeps_the_lower_mean(monkeypatch):
+    """With a stand-in frame step whose score depends on the facing and
+    the frame: person 0's alternative scores worse in the first frame and
+    better over three, so it is taken; person 1's is outside the margin and
+    never tracked; the lost test is off while following."""
+    from hiatrack.body.pose import POSE_INDEX
+    from hiatrack.tracking.tracker import FacingAlternative, FrameEstimate, Tracker
+
+    rec = load_recording("handshake")
+    tracker = Tracker(rec.model, rec.rig.cameras, n_people=2)
+    twist = POSE_INDEX["torso_twist"]
+    poses = rec.poses[0].copy()
+    poses[:, twist] = (0.0, 0.0)
+    followed = []
+
+    def step(images, backgrounds, predicted, recent_scores=None, *, check_lost=True):
+        assert not check_lost
+        frame = int(images)
+        facing = predicted[:, twist]
+        followed.append((frame, facing.copy()))
+        # facing 180: 0.8 in frame 0, then 0.5; facing 0: always 0.7
+        scores = np.where(facing == 180.0, 0.8 if frame == 0 else 0.5, 0.7)
+        return FrameEstimate(predicted.copy(), scores, np.zeros(2, np.int8),
+                             np.full(2, 3, np.int64), predicted, (), ())
+
+    monkeypatch.setattr(tracker, "step", step)
+    turned0, turned1 = poses[0].copy(), poses[1].copy()
+    turned0[twist] = turned1[twist] = 180.0
+    others = [FacingAlternative(0, turned0, 0.75, 0.7),
+              FacingAlternative(1, turned1, 0.9, 0.7)]  # 1.29 > 1.25: too far
+    chosen, evaluations, switched = tracker.settle_facings([0, 1, 2], None, poses, others)
+    assert switched == [0]
+    assert chosen[0, twist] == 180.0 and chosen[1, twist] == 0.0
+    # the bootstrapped poses and person 0's alternative, three frames each
+    assert [f for f, _ in followed] == [0, 1, 2, 0, 1, 2]
+    assert all(tw[0] == 180.0 for _, tw in followed[3:])
+    np.testing.assert_array_equal(evaluations, [6 * 3, 6 * 3])
+    # nothing close: nothing tracked
+    followed.clear()
+    same, evaluations, switched = tracker.settle_facings([0, 1, 2], None, poses, others[1:])
+    assert not followed and switched == [] and np.all(evaluations == 0)
+    np.testing.assert_array_equal(same, poses)
