@@ -139,6 +139,10 @@ def test_config_round_trip_and_errors():
         SearchStage("x", ("root_x",), 0)
     with pytest.raises(HiatrackError, match="prediction"):
         TrackConfig(prediction="kalman")
+    for key, bad in (("facing_frames", -1), ("facing_frames", 2.5), ("facing_margin", 0.9)):
+        with pytest.raises(HiatrackError, match=key):
+            config_from_dict({key: bad})
+    assert config_from_dict({"facing_frames": 0}).facing_frames == 0
     for key, bad in (("passes", 0), ("refine", 1.5), ("refine", 0), ("rotations", "quat"),
                      ("reassign", "yes")):
         with pytest.raises(HiatrackError, match=key):
