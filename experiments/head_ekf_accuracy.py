@@ -43,7 +43,8 @@ that of the default model (``identity``), the other's lines are printed as
 "(extra)". Then reference lines for Δn = 3 (what the tracks can tell at
 all): the worst-frame rotation error of the bundle adjustment, of
 ``cv2.solvePnP`` given the true structure, and of the same filter started
-from the true structure (every depth true, std 2 mm); and eq. 5.2's floor
+from the true structure (the features seen in the first frame at their true
+depths, std 2 mm, the others left out); and eq. 5.2's floor
 for the structure. Noise-free tracks are the same for every seed: Δn = 0
 runs seed 0 only.
 
@@ -152,12 +153,15 @@ def evaluate(seq, start, settings, attach=True):
                     feature_depths_mm=tuple((names.index(n), 1300.0) for n in EAR_FEATURES),
                     centre_depth_mm=1300.0, **settings)
     res = run_filter(uv - pp, np.arange(start, seq.n_frames), cfg)
-    # Reference: the same filter started from the true structure (every
-    # depth true, std TRUE_DEPTH_STD_MM): what the motion estimate is worth
-    # without the structure to learn.
+    # Reference: the same filter started from the true structure (the
+    # features seen in the first frame at their true depths, std
+    # TRUE_DEPTH_STD_MM; features first seen later left out): what the
+    # motion estimate is worth without the structure to learn.
+    first = np.all(np.isfinite(uv[0]), axis=1)
     known = dataclasses.replace(cfg, alpha_std_mm=TRUE_DEPTH_STD_MM, feature_depths_mm=tuple(
-        (i, float(depth_true[i])) for i in range(len(names)) if i != fixed))
-    res_known = run_filter(uv - pp, np.arange(start, seq.n_frames), known)
+        (i, float(depth_true[i])) for i in np.flatnonzero(first) if i != fixed))
+    res_known = run_filter(np.where(first[None, :, None], uv, np.nan) - pp,
+                           np.arange(start, seq.n_frames), known)
     n_seen = np.sum(np.all(np.isfinite(uv), axis=2), axis=0)
     judged = (res.anchor_frame == 0) & (n_seen >= 5)
     ok = np.isfinite(res.beta)
