@@ -188,7 +188,6 @@ def run_track(recording, model_path, out, *, calibration=None, config=None, n_pe
     from hiatrack.io.recording import open_recording
     from hiatrack.io.track_h5 import TrackWriter, read_track
     from hiatrack.tracking.config import TrackConfig, config_to_dict
-    from hiatrack.tracking.predict import predict
     from hiatrack.tracking.tracker import INITIALIZED, LOST, Tracker
 
     config = TrackConfig() if config is None else config
@@ -242,9 +241,7 @@ def run_track(recording, model_path, out, *, calibration=None, config=None, n_pe
         for t in bar:
             images = _read_frame(layout, t, skip_bad_frames)
             if history[0]:
-                predicted = np.stack([predict(np.array(h), mode=config.prediction,
-                                              window=config.prediction_window)
-                                      for h in history])
+                predicted = tracker.predict(history)
             else:
                 predicted = None
             if images is None:

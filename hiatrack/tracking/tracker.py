@@ -492,8 +492,6 @@ class Tracker:
         switched : list of int
             The people who took their alternative.
         """
-        from hiatrack.tracking.predict import predict
-
         poses = np.array(poses, np.float64).reshape(self.n_people, N_POSE)
         evaluations = np.zeros(self.n_people, np.int64)
         close = [a for a in alternatives
@@ -502,14 +500,11 @@ class Tracker:
             return poses, evaluations, []
 
         def follow(start):
-            history, scores = [start], []
+            histories, scores = [[p] for p in start], []
             for images in frames:
-                predicted = np.stack([predict(np.array([h[k] for h in history]),
-                                              mode=self.config.prediction,
-                                              window=self.config.prediction_window)
-                                      for k in range(self.n_people)])
-                est = self.step(images, backgrounds, predicted, check_lost=False)
-                history.append(est.poses)
+                est = self.step(images, backgrounds, self.predict(histories), check_lost=False)
+                for h, p in zip(histories, est.poses):
+                    h.append(p)
                 scores.append(est.scores)
                 evaluations[:] += est.evaluations
             return np.mean(scores, axis=0)
@@ -527,6 +522,15 @@ class Tracker:
                 chosen[alt.person] = alt.pose
                 switched.append(alt.person)
         return chosen, evaluations, switched
+
+    def predict(self, histories) -> np.ndarray:
+        """(K, 22) next poses from each person's past poses (a sequence of
+        (22,) per person), by the configured prediction (§3.5,
+        :func:`~hiatrack.tracking.predict.predict`)."""
+        from hiatrack.tracking.predict import predict
+
+        return np.stack([predict(np.array(h), mode=self.config.prediction,
+                                 window=self.config.prediction_window) for h in histories])
 
     def step(self, images, backgrounds, predicted, recent_scores=None, *,
              check_lost: bool = True) -> FrameEstimate:
