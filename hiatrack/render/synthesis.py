@@ -74,6 +74,7 @@ the top-left pixel, x right, y down).
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import numpy as np
 
@@ -87,6 +88,18 @@ from hiatrack.body.pose import (
 )
 from hiatrack.camera import distort
 from hiatrack.errors import HiatrackError
+
+
+@functools.cache
+def compiled_kernels():
+    """The numba kernels (:mod:`hiatrack.render._kernels`), or None when
+    numba cannot be imported (the numpy path then does the work). Imported
+    on first use, so that ``hiatrack --help`` never loads numba."""
+    try:
+        from hiatrack.render import _kernels
+    except (ImportError, OSError):      # not installed, or its LLVM library fails to load
+        return None
+    return _kernels
 
 N_UNITS = len(UNIT_NAMES)
 #: Parts of each unit, ``UNIT_PARTS[u]`` (indices into PART_NAMES).
@@ -306,6 +319,19 @@ class _RevolutionOutline:
     def polygons(self, Rc, tc, cam: _Cam):
         """(B, 2 n, 2) outline pixels for part -> camera transforms (B, 3, 3),
         (B, 3); rows with the camera inside the part come back NaN."""
+        kern = compiled_kernels()
+        if kern is not None:
+            B = len(Rc)
+            if isinstance(cam, _CamStack):
+                Kp, Dp, distorted = cam.Kp, cam.Dp, cam.distorted
+            else:
+                Kp, Dp = np.array([cam.K] * B, np.float64), np.array([cam.dist] * B, np.float64)
+                distorted = any(cam.dist)
+            return kern.revolution_polygons(self.z, self.rho, self.drho, self.cheb,
+                                            np.ascontiguousarray(Rc, np.float64),
+                                            np.ascontiguousarray(tc, np.float64),
+                                            np.ascontiguousarray(Kp), np.ascontiguousarray(Dp),
+                                            bool(distorted), NEAR_MM)
         # Camera centre in the part frame: -Rc^T tc.
         Cx = -(Rc[:, 0, 0] * tc[:, 0] + Rc[:, 1, 0] * tc[:, 1] + Rc[:, 2, 0] * tc[:, 2])
         Cy = -(Rc[:, 0, 1] * tc[:, 0] + Rc[:, 1, 1] * tc[:, 1] + Rc[:, 2, 1] * tc[:, 2])
@@ -1015,6 +1041,7 @@ class Synthesizer:
             xy = camera.pixels_to_normalized(np.stack([xs, ys], axis=1).astype(np.float64))
             self._rays.append((np.ascontiguousarray(xy[:, 0]), np.ascontiguousarray(xy[:, 1])))
         self._base_cache: dict = {}
+        self._kernel_cache: dict = {}       # render_whole's constant inputs
         self._raster_cache: dict = {}
 
     # -- helpers ---------------------------------------------------------
@@ -1398,6 +1425,182 @@ class Synthesizer:
                       for ci, (cam, pc) in enumerate(zip(self._cams, prep))]
         return {u: [views[i] for views in per_camera] for i, u in enumerate(units)}
 
+    def render_whole(self, base_poses, person: int, hypotheses, units=None, *,
+                     unit=0) -> dict:
+        """Contours of a person's units for many hypotheses of one of its
+        units, every part redrawn per hypothesis, compiled.
+
+        The same contours as :meth:`render_changed_units` (but for pixels
+        where two surfaces cross within ``1e-3`` mm of the ray:
+        :mod:`hiatrack.render._kernels`): every part of every person drawn
+        into one z-buffer per hypothesis and camera by numba; the outlines
+        of the parts that do not move are computed once. Without numba, or
+        with more than 5 people, it is :meth:`render_changed_units`.
+
+        Parameters
+        ----------
+        base_poses : (K, 22) float
+            Everybody's poses (``person``'s is replaced by each hypothesis).
+        person : int
+        hypotheses : (N, 22) float
+        units : sequence of int or str, optional
+            Units whose contours to return (default all five with ``unit``
+            the torso, else ``unit`` alone).
+        unit : int or str, keyword-only
+            The unit the hypotheses move (default ``"torso_head"``: the
+            whole person); a limb's hypotheses may change only its
+            parameters.
+
+        Returns
+        -------
+        dict of int to list of ChangedView
+            Unit index to one ChangedView per camera.
+        """
+        unit = UNIT_NAMES.index(unit) if isinstance(unit, str) else int(unit)
+        if units is None:
+            units = tuple(range(N_UNITS)) if unit == 0 else (unit,)
+        units = tuple(UNIT_NAMES.index(u) if isinstance(u, str) else int(u) for u in units)
+        base = self._check_poses(base_poses)
+        kern = compiled_kernels()
+        K = len(base)
+        if kern is None or K * N_PARTS > 63:
+            return self.render_changed_units(base, person, unit, hypotheses, units=units)
+        if not 0 <= person < K:
+            raise HiatrackError(f"synthesis: person {person} out of range 0..{K - 1}")
+        if not 0 <= unit < N_UNITS:
+            raise HiatrackError(f"synthesis: unit {unit} out of range 0..{N_UNITS - 1}")
+        moved = tuple(range(N_PARTS)) if unit == 0 else UNIT_PARTS[unit]
+        moved_units = {int(UNIT_INDEX_OF_PART[k]) for k in moved}
+        if not units or any(u not in moved_units for u in units):
+            raise HiatrackError(f"synthesis: contours of {units} asked for hypotheses of "
+                                f"{UNIT_NAMES[unit]}; only units that move can be drawn")
+        hyp = np.asarray(hypotheses, dtype=np.float64)
+        if hyp.ndim != 2 or hyp.shape[1] != N_POSE or not np.all(np.isfinite(hyp)):
+            raise HiatrackError(f"synthesis: hypotheses must be (N, {N_POSE}) finite numbers")
+        if unit != 0:
+            fixed = np.ones(N_POSE, bool)
+            fixed[_UNIT_POSE_INDEX[UNIT_NAMES[unit]]] = False
+            if np.any(hyp[:, fixed] != base[person, fixed]):
+                raise HiatrackError(f"synthesis: hypotheses for {UNIT_NAMES[unit]} change "
+                                    "parameters outside that unit")
+        B, P = len(hyp), K * N_PARTS
+        R, c = self._kinematics(base)
+        kin = self._model(person).forward_kinematics(hyp)
+        mv = np.array([person * N_PARTS + k for k in moved])
+        still = np.setdiff1d(np.arange(P), mv)
+        m_polys, m_places = self._whole_inputs(kin.rotations[:, list(moved)],
+                                               kin.centers[:, list(moved)], mv)
+        V = m_polys.shape[3]
+        if still.size:
+            s_polys, s_places = self._still_inputs(R.reshape(P, 3, 3)[still],
+                                                   c.reshape(P, 3)[still], still)
+            V = max(V, s_polys.shape[3])
+        n_cam = len(self._cams)
+        polys = np.empty((n_cam, B, P, V, 2))
+        places = np.empty((n_cam, B, P, 12))
+        _put_padded(polys, mv, m_polys)
+        places[:, :, mv] = m_places
+        if still.size:
+            _put_padded(polys, still, s_polys)
+            places[:, :, still] = s_places
+        surf, group = self._whole_static(K)
+        want = np.zeros(K * N_UNITS, bool)
+        want[[person * N_UNITS + u for u in units]] = True
+        out = {u: [] for u in units}
+        sizes = {cam.size for cam in self._cams}
+        runs = ([list(range(n_cam))] if len(sizes) == 1 else [[ci] for ci in range(n_cam)])
+        for cams in runs:
+            W, H = self._cams[cams[0]].size
+            key = ("rays", tuple(cams))
+            if key not in self._kernel_cache:
+                self._kernel_cache[key] = tuple(np.stack([self._rays[ci][i] for ci in cams])
+                                              for i in (0, 1))
+            xn, yn = self._kernel_cache[key]
+            pts, counts = kern.whole_contours(polys[cams], places[cams], surf, group, want, W, H,
+                                              xn, yn)
+            ends = np.cumsum(counts.sum(axis=1))
+            for j, ci in enumerate(cams):
+                mine = pts[ends[j] - counts[j].sum():ends[j]]
+                owner = np.repeat(np.arange(B), counts[j])
+                for u in units:
+                    sel = mine[:, 2] == person * N_UNITS + u
+                    per = np.bincount(owner[sel], minlength=B)
+                    offsets = np.concatenate([[0], np.cumsum(per)]).astype(np.int64)
+                    out[u].append(ChangedView(self._cams[ci].name, (W, H),
+                                              np.ascontiguousarray(mine[sel, :2]), offsets))
+        return out
+
+    def _whole_static(self, K):
+        """Surface rows (K*11, 12) and groups ``person * 5 + unit`` (K*11,)
+        of every part of K people (:func:`hiatrack.render._kernels.whole_contours`)."""
+        key = ("whole", K)
+        if key not in self._kernel_cache:
+            rows, group = [], []
+            for i in range(K):
+                for k in range(N_PARTS):
+                    s = self._surface(i, k)
+                    rows.append([s.L, s.rx, s.ry, s.t1, s.t2, *s.half, s.a, s.b, s.c, s.m])
+                    group.append(i * N_UNITS + int(UNIT_INDEX_OF_PART[k]))
+            self._kernel_cache[key] = (np.array(rows, np.float64), np.array(group, np.int64))
+        return self._kernel_cache[key]
+
+    def _still_inputs(self, R, c, parts):
+        """:meth:`_whole_inputs` of parts that do not move (R (M, 3, 3), c
+        (M, 3)), each part's outlines kept for its last 64 placements (a
+        search's successive parents mostly share most parts' placements)."""
+        cache = self._kernel_cache.setdefault("still", {})
+        keys = [(int(g), R[j].tobytes(), c[j].tobytes()) for j, g in enumerate(parts)]
+        todo = [j for j, key in enumerate(keys) if key not in cache]
+        if todo:
+            polys, places = self._whole_inputs(R[todo][None], c[todo][None], parts[todo])
+            for i, j in enumerate(todo):
+                if len(cache) >= 64 * N_PARTS:
+                    cache.pop(next(iter(cache)))
+                cache[keys[j]] = (polys[:, 0, i], places[:, 0, i])
+        got = [cache[key] for key in keys]
+        V = max(g[0].shape[1] for g in got)
+        polys = np.empty((len(self._cams), 1, len(parts), V, 2))
+        for j, (poly, _) in enumerate(got):
+            polys[:, 0, j, :poly.shape[1]] = poly
+            polys[:, 0, j, poly.shape[1]:] = poly[:, -1:]
+        places = np.stack([g[1] for g in got], axis=1)[:, None]
+        return polys, places
+
+    def _whole_inputs(self, R, c, parts):
+        """Polygons (n_cam, B, M, V, 2) and placements (n_cam, B, M, 12) of
+        part instances: global parts ``parts`` (M,) (``person * 11 + part``)
+        with part -> world transforms R (B, M, 3, 3), c (B, M, 3); the
+        outlines of all instances of a shape computed together."""
+        B, M = R.shape[:2]
+        n_cam = len(self._cams)
+        jobs = {}
+        for j, g in enumerate(parts):
+            outline = self._outline(int(g) // N_PARTS, int(g) % N_PARTS)
+            jobs.setdefault(id(outline), (outline, []))[1].append(j)
+        R_cam = np.stack([cm.R for cm in self._cams])
+        t_cam = np.stack([cm.t for cm in self._cams])
+        results = []
+        for outline, members in jobs.values():
+            m = np.array(members)
+            n = B * len(m)
+            Ri = np.broadcast_to(R[:, m], (n_cam, B, len(m), 3, 3)).reshape(-1, 3, 3)
+            ci = np.broadcast_to(c[:, m], (n_cam, B, len(m), 3)).reshape(-1, 3)
+            Rc, tc = _compose_rows(np.repeat(R_cam, n, axis=0), np.repeat(t_cam, n, axis=0),
+                                   Ri, ci)
+            cams = _CamStack([cm for cm in self._cams for _ in range(n)])
+            poly = outline.polygons(Rc, tc, cams)
+            poly = poly if isinstance(poly, np.ndarray) else _pad_polygons(poly)
+            place = np.concatenate([Rc.reshape(-1, 9), _camera_in_part(Rc, tc)], axis=1)
+            results.append((m, poly.reshape(n_cam, B, len(m), -1, 2),
+                            place.reshape(n_cam, B, len(m), 12)))
+        V = max(r[1].shape[3] for r in results)
+        polys = np.empty((n_cam, B, M, V, 2))
+        places = np.empty((n_cam, B, M, 12))
+        for m, poly, place in results:
+            _put_padded(polys, m, poly)
+            places[:, :, m] = place
+        return polys, places
+
     def _prepare_base(self, base, person, moved):
         """Per camera: the coverage of everything that does not move
         (``cover``: 0 background, 2 covered, 4 outside the image, with a
@@ -1606,6 +1809,14 @@ class Synthesizer:
         r = rem // Cn
         points = np.stack([c0[h] + (rem - r * Cn), r0[h] + r], axis=1).astype(np.int32)
         return points, np.bincount(h, minlength=len(r0))
+
+
+def _put_padded(polys, index, poly):
+    """``polys[:, :, index] = poly`` for polygons (n_cam, B or 1, M, V', 2)
+    with V' <= V vertices, padded by repeating the last vertex."""
+    V = poly.shape[3]
+    polys[:, :, index, :V] = poly
+    polys[:, :, index, V:] = poly[:, :, :, -1:]
 
 
 def _span_masks_fast(cl, cr, c0, n_cols):

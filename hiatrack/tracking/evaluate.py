@@ -128,35 +128,12 @@ def step_locally(origin, offsets, joints) -> np.ndarray:
     return out
 
 
-#: Up to this many whole-person hypotheses are synthesized by full renders
-#: (one rasterization gives every unit's contours), beyond by
-#: ``render_changed_units`` (vectorized over the batch); measured crossover.
-FULL_RENDER_MAX = 4
-
-
 def unit_scores(synth, scene, poses, person, hypotheses, units, chamfer) -> np.ndarray:
     """(N, len(units)) scores of whole-person hypotheses, per unit (sum over
-    cameras of the undirected chamfer distance, px)."""
+    cameras of the undirected chamfer distance, px), every hypothesis
+    synthesized in full (``Synthesizer.render_whole``)."""
     hypotheses = np.atleast_2d(hypotheses)
-    if len(hypotheses) <= FULL_RENDER_MAX:
-        from hiatrack.render.synthesis import ChangedView
-
-        rendered = []
-        for h in hypotheses:
-            base = np.array(poses, np.float64)
-            base[person] = h
-            rendered.append(synth.render(base))
-        views = {}
-        for u in units:
-            views[u] = []
-            for c in range(len(rendered[0])):
-                pts = [r[c].contours[person][u] for r in rendered]
-                offsets = np.concatenate([[0], np.cumsum([len(p) for p in pts])])
-                size = rendered[0][c].labels.shape[::-1]
-                views[u].append(ChangedView(rendered[0][c].camera, size,
-                                            np.concatenate(pts).reshape(-1, 2), offsets))
-    else:
-        views = synth.render_changed_units(poses, person, 0, hypotheses, units=units)
+    views = synth.render_whole(poses, person, hypotheses, units=units)
     return np.stack([score_changed(views[u], scene, person, u, chamfer).total for u in units],
                     axis=1)
 
@@ -245,10 +222,10 @@ class StageEvaluator:
                     per_unit[sel] = unit_scores(self.synth, self.scene, base, self.person,
                                                 hyp[sel], self.units, self.chamfer)
                 else:
-                    views = self.synth.render_changed(base, self.person, int(u), hyp[sel])
+                    views = self.synth.render_whole(base, self.person, hyp[sel], unit=int(u))
                     col = self.units.index(int(u))
-                    per_unit[sel, col] = score_changed(views, self.scene, self.person, int(u),
-                                                       self.chamfer).total
+                    per_unit[sel, col] = score_changed(views[int(u)], self.scene, self.person,
+                                                       int(u), self.chamfer).total
         for c, s in zip(children, per_unit):
             self._scores[c.tobytes()] = s
         return per_unit.sum(axis=1)

@@ -1,0 +1,517 @@
+"""Compiled (numba) z-buffer synthesis of whole people (§3.5).
+
+This module imports numba at its top: import it only through
+:func:`hiatrack.render.synthesis.compiled_kernels`, which returns None when
+numba cannot be imported (the numpy path then runs instead), so that
+``import hiatrack`` and ``hiatrack --help`` never load numba.
+
+:func:`whole_contours` draws, for a batch of hypotheses of one camera, every
+part's silhouette polygon (the outlines of :mod:`hiatrack.render.synthesis`,
+computed there in numpy) into one window, and finds the occluding contours
+of the units asked for. It follows the rules of
+:class:`~hiatrack.render.synthesis.Synthesizer` step by step:
+
+* rasterization: the pixel-centre rule of
+  :func:`~hiatrack.render.synthesis.polygon_spans` (the same operations, so
+  the same spans);
+* depth only where it matters: at pixels covered by two parts or more, and
+  at pixels whose 4-neighbourhood holds two units (or people), every
+  covering part's front surface is found by the safeguarded Newton method
+  of :meth:`_Surface.front <hiatrack.render.synthesis._Surface.front>`
+  (same steps, same stopping rule) and the nearest shows;
+* contours: a pixel showing unit ``U`` is a contour pixel of ``U`` when a
+  4-neighbour inside the image shows the background, or another unit whose
+  surface there is farther (:func:`~hiatrack.render.synthesis.unit_contours_from_depth`'s
+  rule).
+
+The numpy path decides the last comparison without solving for ``U``'s own
+depth (:meth:`_Surface.before`, exact); here both depths come from Newton's
+method (within ``1e-3`` mm), so the two can differ where two surfaces cross
+within that distance of a pixel's ray: a few pixels in 100,000
+(``tests/render/test_kernels.py``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+#: Column layout of the per-part surface rows (``surface_rows``).
+S_L, S_RX, S_RY, S_T1, S_T2, S_HX, S_HY, S_HZ, S_A, S_B, S_C, S_M = range(12)
+N_SURFACE = 12
+
+_NEWTON_STEPS = 12
+_NEWTON_TOL_MM = 1e-3
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _pow(x, p):
+    """``x ** p`` for ``x >= 0``: products and square roots for multiples
+    of 1/4 up to 8 (the numpy path's ``_power``), ``pow`` otherwise."""
+    n4 = round(4.0 * p)
+    if abs(4.0 * p - n4) > 1e-12 or n4 < 0 or n4 > 32:
+        return x ** p
+    whole = int(n4) // 4
+    rest = int(n4) % 4
+    out = 1.0
+    first = True
+    for _ in range(whole):
+        if first:
+            out = x
+            first = False
+        else:
+            out = out * x
+    if rest & 2:
+        s = math.sqrt(x)
+        if first:
+            out = s
+            first = False
+        else:
+            out = out * s
+    if rest & 1:
+        q = math.sqrt(math.sqrt(x))
+        if first:
+            out = q
+        else:
+            out = out * q
+    return out
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _sign(x):
+    if x > 0.0:
+        return 1.0
+    if x < 0.0:
+        return -1.0
+    return 0.0
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _eval(s, px, py, pz, dx, dy, dz):
+    """``F`` (eq. 3.5–3.6) and ``dF/dz`` along ``d`` at ``p``:
+    :meth:`_Surface.eval`."""
+    L, rx, ry, t1, t2 = s[S_L], s[S_RX], s[S_RY], s[S_T1], s[S_T2]
+    a, b, c = s[S_A], s[S_B], s[S_C]
+    Z = pz / L
+    dZ = dz / L
+    if t1 != 0.0:
+        fx = 1.0 + t1 * Z
+        X = px / (rx * fx)
+        dX = (dx / rx - X * t1 * dZ) / fx
+    else:
+        X = px / rx
+        dX = dx / rx
+    if t2 != 0.0:
+        fy = 1.0 + t2 * Z
+        Y = py / (ry * fy)
+        dY = (dy / ry - Y * t2 * dZ) / fy
+    else:
+        Y = py / ry
+        dY = dy / ry
+    if a == 2.0:
+        G = X * X + Y * Y
+        dG = 2.0 * (X * dX + Y * dY)
+    else:
+        ax, ay = abs(X), abs(Y)
+        G = _pow(ax, a) + _pow(ay, a)
+        dG = a * (_pow(ax, a - 1.0) * _sign(X) * dX + _pow(ay, a - 1.0) * _sign(Y) * dY)
+    if b == 1.0:
+        F, dF = G, dG
+    elif b == 2.0:
+        F, dF = G * G, 2.0 * G * dG
+    else:
+        G = max(G, 1e-300)
+        F, dF = _pow(G, b), b * _pow(G, b - 1.0) * dG
+    aZ = abs(Z)
+    return F + _pow(aZ, c), dF + c * _pow(aZ, c - 1.0) * _sign(Z) * dZ
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _front(s, place, xn, yn):
+    """Depth (mm) of the first surface point along the ray of undistorted
+    normalized pixel ``(xn, yn)``: :meth:`_Surface.front` for one ray.
+
+    ``place`` holds the part -> camera rotation (row-major, 9) and the camera
+    centre in the part frame (3)."""
+    ox, oy, oz = place[9], place[10], place[11]
+    dx = place[0] * xn + place[3] * yn + place[6]
+    dy = place[1] * xn + place[4] * yn + place[7]
+    dz = place[2] * xn + place[5] * yn + place[8]
+    z0 = -np.inf
+    z1 = np.inf
+    for o, d, h in ((ox, dx, s[S_HX]), (oy, dy, s[S_HY]), (oz, dz, s[S_HZ])):
+        if abs(d) < 1e-300:
+            d = 1e-300
+        lo_ = (-h - o) / d
+        hi_ = (h - o) / d
+        if hi_ < lo_:
+            lo_, hi_ = hi_, lo_
+        z0 = max(z0, lo_)
+        z1 = min(z1, hi_)
+    if not z1 > z0:
+        return z0
+    m = s[S_M]
+    n_roots = 0 if m == 1.0 else (1 if m == 2.0 else (2 if m == 4.0 else 3))
+    z, top, lo, hi = z0, z1, z0, np.inf
+    for _ in range(_NEWTON_STEPS):
+        F, dF = _eval(s, ox + z * dx, oy + z * dy, oz + z * dz, dx, dy, dz)
+        inside = F < 1.0
+        if inside:
+            hi = z
+        elif dF < 0.0:
+            lo = z
+        r = F
+        for _ in range(n_roots):
+            r = math.sqrt(r)
+        zn = min(z + (1.0 - r) * m * F / (r * dF), top)
+        bad = (not zn > lo) or (not zn < hi) or (inside and dF >= 0.0)
+        bracketed = math.isfinite(hi)
+        if bad and bracketed:
+            zn = 0.5 * (lo + hi)
+        if bad and not bracketed:
+            return z
+        step = abs(zn - z)
+        z = zn
+        if step <= _NEWTON_TOL_MM:
+            break
+    return z
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _spans(poly, n_vert, y_lo, n_rows, W, H, xl, xr):
+    """:func:`polygon_spans` of one polygon over rows ``y_lo ..``: fills
+    ``xl``, ``xr`` (n_rows,) with the crossing abscissae (inf / -inf)."""
+    for i in range(n_rows):
+        xl[i] = np.inf
+        xr[i] = -np.inf
+    area2 = 0.0
+    for k in range(n_vert):
+        k1 = (k + 1) % n_vert
+        area2 += poly[k, 0] * poly[k1, 1] - poly[k1, 0] * poly[k, 1]
+    if not math.isfinite(area2) or area2 == 0.0:
+        return
+    lo_row = max(y_lo, 0)
+    hi_row = min(y_lo + n_rows - 1, H - 1)
+    for k in range(n_vert):
+        k1 = (k + 1) % n_vert
+        x0, y0, x1, y1 = poly[k, 0], poly[k, 1], poly[k1, 0], poly[k1, 1]
+        dy = y1 - y0
+        if dy == 0.0:
+            continue
+        ra = max(math.ceil(min(y0, y1)), lo_row)
+        rb = min(math.floor(max(y0, y1)), hi_row)
+        if rb < ra:
+            continue
+        slope = (x1 - x0) / dy
+        right = (dy > 0.0) == (area2 > 0.0)
+        for r in range(int(ra), int(rb) + 1):
+            x = x0 + (r - y0) * slope
+            if right:
+                xr[r - y_lo] = x
+            else:
+                xl[r - y_lo] = x
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _window(poly, W, H, rows):
+    """Rows of each polygon (P, 2) -> ``rows`` (``y_lo > y_hi``: not drawn)
+    and the inclusive pixel box over them all ``(X0, Y0, X1, Y1)``
+    (``X1 < X0`` when nothing is drawn)."""
+    X0, Y0, X1, Y1 = W, H, -1, -1
+    for p in range(poly.shape[0]):
+        rows[p, 0], rows[p, 1] = 0, -1
+        ok = True
+        ymin, ymax, xmin, xmax = np.inf, -np.inf, np.inf, -np.inf
+        for k in range(poly.shape[1]):
+            x, y = poly[p, k, 0], poly[p, k, 1]
+            if not (math.isfinite(x) and math.isfinite(y)):
+                ok = False
+                break
+            ymin, ymax = min(ymin, y), max(ymax, y)
+            xmin, xmax = min(xmin, x), max(xmax, x)
+        if not ok:
+            continue
+        lo = max(int(math.ceil(ymin)), 0)
+        hi = min(int(math.floor(ymax)), H - 1)
+        if hi < lo:
+            continue
+        rows[p, 0], rows[p, 1] = lo, hi
+        Y0, Y1 = min(Y0, lo), max(Y1, hi)
+        X0 = min(X0, max(int(math.ceil(xmin)), 0))
+        X1 = max(X1, min(int(math.floor(xmax)), W - 1))
+    if Y1 < Y0:
+        X1 = X0 - 1
+    return X0, Y0, X1, Y1
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _one_view(poly, places, surfaces, group, same, want, W, H, xn, yn, rows, box, out):
+    """Contour pixels ``(x, y, group)`` of one hypothesis in one camera
+    into ``out``; returns how many."""
+    P = poly.shape[0]
+    X0, Y0, X1, Y1 = box[0], box[1], box[2], box[3]
+    if X1 < X0:
+        return 0
+    # Window: image rows Y0-1..Y1+1, columns X0-1..X1+1.
+    Rw, Cw = Y1 - Y0 + 3, X1 - X0 + 3
+    cnt = np.zeros((Rw, Cw), np.uint8)
+    pmask = np.zeros((Rw, Cw), np.int64)
+    lab = np.full((Rw, Cw), -1, np.int8)
+    # Depths are set (and read) only where two groups meet.
+    zb = np.empty((Rw, Cw))
+    xl = np.empty(Rw, np.float64)
+    xr = np.empty(Rw, np.float64)
+    for p in range(P):
+        y_lo, y_hi = rows[p, 0], rows[p, 1]
+        if y_hi < y_lo:
+            continue
+        n_rows = y_hi - y_lo + 1
+        _spans(poly[p], poly.shape[1], y_lo, n_rows, W, H, xl, xr)
+        pb = np.int64(1) << p
+        for i in range(n_rows):
+            cl = max(math.ceil(min(max(xl[i], -1.0), float(W))), 0.0)
+            cr = min(math.floor(min(max(xr[i], -1.0), float(W))), W - 1.0)
+            if cr < cl:
+                continue
+            r = y_lo + i - Y0 + 1
+            for x in range(int(cl), int(cr) + 1):
+                cc = x - X0 + 1
+                cnt[r, cc] += 1
+                pmask[r, cc] |= pb
+                lab[r, cc] = p
+    # Depth where two parts cover a pixel, or two groups meet around it.
+    for r in range(1, Rw - 1):
+        for cc in range(1, Cw - 1):
+            n = cnt[r, cc]
+            if n == 0:
+                continue
+            if n == 1:
+                bits = pmask[r - 1, cc] | pmask[r + 1, cc] | pmask[r, cc - 1] | pmask[r, cc + 1]
+                if (bits & ~same[lab[r, cc]]) == 0:
+                    continue
+            f = (r + Y0 - 1) * W + (cc + X0 - 1)
+            bits = pmask[r, cc]
+            best, best_p = np.inf, lab[r, cc]
+            for p in range(P):
+                if (bits >> p) & 1:
+                    z = _front(surfaces[p], places[p], xn[f], yn[f])
+                    if z < best:
+                        best, best_p = z, p
+            zb[r, cc] = best
+            lab[r, cc] = best_p
+    # Contours in row-major order.
+    n_out = 0
+    for r in range(1, Rw - 1):
+        y = r + Y0 - 1
+        for cc in range(1, Cw - 1):
+            p = lab[r, cc]
+            if p < 0:
+                continue
+            u = group[p]
+            if not want[u]:
+                continue
+            x = cc + X0 - 1
+            z = zb[r, cc]
+            edge = False
+            for k in range(4):
+                qr, qc = r, cc
+                if k == 0:
+                    qr = r - 1
+                elif k == 1:
+                    qr = r + 1
+                elif k == 2:
+                    qc = cc - 1
+                else:
+                    qc = cc + 1
+                qy, qx = qr + Y0 - 1, qc + X0 - 1
+                if qy < 0 or qy >= H or qx < 0 or qx >= W:
+                    continue
+                q = lab[qr, qc]
+                if q < 0 or (group[q] != u and zb[qr, qc] > z):
+                    edge = True
+                    break
+            if edge:
+                out[n_out, 0] = x
+                out[n_out, 1] = y
+                out[n_out, 2] = u
+                n_out += 1
+    return n_out
+
+
+@numba.njit(cache=True, error_model="numpy", parallel=True)
+def whole_contours(poly, places, surfaces, group, want, W, H, xn, yn):
+    """Occluding contours of the wanted groups for a batch of hypotheses
+    in several cameras of one image size; the (camera, hypothesis) pairs
+    run in parallel threads.
+
+    Parameters
+    ----------
+    poly : (C, B, P, V, 2) float64
+        Silhouette polygons (pixels) of every part instance (P <= 63) of
+        every hypothesis in every camera, each padded by repeating its last
+        vertex; a polygon holding NaN is not drawn.
+    places : (C, B, P, 12) float64
+        Part -> camera rotation (row-major) and camera centre in the part
+        frame, per instance.
+    surfaces : (P, 12) float64
+        Surface rows of the parts (:data:`N_SURFACE` columns).
+    group : (P,) int64
+        ``person * 5 + unit`` of each part (< 63).
+    want : (G,) bool
+        Groups whose contours are returned.
+    W, H : int
+    xn, yn : (C, H W) float64
+        Undistorted normalized coordinates of the pixel centres, per camera.
+
+    Returns
+    -------
+    points : (N, 3) int32
+        ``(x, y, group)`` of every contour pixel, camera by camera and
+        hypothesis by hypothesis, each in row-major order.
+    counts : (C, B) int64
+        Points of each camera and hypothesis.
+    """
+    C, B, P = poly.shape[0], poly.shape[1], poly.shape[2]
+    n = C * B
+    # Parts of each part's group, as bits: a pixel's 4-neighbourhood holds
+    # two groups when its parts are not all in the first one's.
+    same = np.zeros(P, np.int64)
+    for p in range(P):
+        for k in range(P):
+            if group[k] == group[p]:
+                same[p] |= np.int64(1) << k
+    rows = np.empty((n, P, 2), np.int64)
+    boxes = np.empty((n, 4), np.int64)
+    cap = 1
+    for it in range(n):
+        X0, Y0, X1, Y1 = _window(poly[it // B, it % B], W, H, rows[it])
+        boxes[it, 0], boxes[it, 1], boxes[it, 2], boxes[it, 3] = X0, Y0, X1, Y1
+        if X1 >= X0:
+            cap = max(cap, (X1 - X0 + 1) * (Y1 - Y0 + 1))
+    slabs = np.empty((n, cap, 3), np.int32)
+    counts = np.zeros(n, np.int64)
+    for it in numba.prange(n):
+        ci, bi = it // B, it % B
+        counts[it] = _one_view(poly[ci, bi], places[ci, bi], surfaces, group, same, want, W, H,
+                               xn[ci], yn[ci], rows[it], boxes[it], slabs[it])
+    out = np.empty((counts.sum(), 3), np.int32)
+    k = 0
+    for it in range(n):
+        out[k:k + counts[it]] = slabs[it, :counts[it]]
+        k += counts[it]
+    return out, counts.reshape(C, B)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _clip01_nan(v):
+    """``np.clip(np.nan_to_num(v), 0, 1)``."""
+    if v != v:
+        return 0.0
+    return min(max(v, 0.0), 1.0)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def revolution_polygons(z, rho, drho, cheb, Rc, tc, Kp, Dp, distorted, near):
+    """:meth:`_RevolutionOutline.polygons <hiatrack.render.synthesis._RevolutionOutline.polygons>`
+    instance by instance (the same operations).
+
+    Parameters
+    ----------
+    z, rho, drho : (J,) float64
+        The ring table.
+    cheb : (n,) float64
+        Chebyshev positions in [0, 1].
+    Rc, tc : (B, 3, 3), (B, 3) float64
+        Part -> camera transforms.
+    Kp, Dp : (B, 4), (B, 12) float64
+        Per instance ``fx, fy, cx, cy`` and the 12 distortion coefficients.
+    distorted : bool
+    near : float
+        Closest depth drawn (mm).
+
+    Returns
+    -------
+    (B, 2 n, 2) float64
+        Outline pixels; NaN rows where the camera is inside the part or the
+        part reaches behind ``near``.
+    """
+    B = Rc.shape[0]
+    J = z.size
+    ns = cheb.size
+    out = np.empty((B, 2 * ns, 2))
+    q = np.empty(J)
+    px = np.empty(2 * ns)
+    py = np.empty(2 * ns)
+    pz = np.empty(2 * ns)
+    for b in range(B):
+        R = Rc[b]
+        t = tc[b]
+        Cx = -(R[0, 0] * t[0] + R[1, 0] * t[1] + R[2, 0] * t[2])
+        Cy = -(R[0, 1] * t[0] + R[1, 1] * t[1] + R[2, 1] * t[2])
+        Cz = -(R[0, 2] * t[0] + R[1, 2] * t[1] + R[2, 2] * t[2])
+        Cr = max(math.sqrt(Cx * Cx + Cy * Cy), 1e-9)
+        cphi, sphi = Cx / Cr, Cy / Cr
+        j_lo, j_hi = -1, -1
+        for j in range(J):
+            q[j] = (rho[j] - drho[j] * (z[j] - Cz)) / Cr
+            if abs(q[j]) <= 1.0:
+                if j_lo < 0:
+                    j_lo = j
+                j_hi = j
+        ok = j_lo >= 0
+        if not ok:
+            j_lo, j_hi = 0, J - 1
+        f_lo = 0.0
+        if j_lo > 0:
+            qa, qb = q[j_lo - 1], q[j_lo]
+            f_lo = j_lo - _clip01_nan((_sign(qa) - qb) / (qa - qb))
+        f_hi = J - 1.0
+        if j_hi < J - 1:
+            qa, qb = q[j_hi + 1], q[j_hi]
+            f_hi = j_hi + _clip01_nan((_sign(qa) - qb) / (qa - qb))
+        for k in range(ns):
+            f = f_lo + (f_hi - f_lo) * cheb[k]
+            i0 = min(int(f), J - 2)
+            w = f - i0
+            zz = z[i0] * (1 - w) + z[i0 + 1] * w
+            rr = rho[i0] * (1 - w) + rho[i0 + 1] * w
+            dr = drho[i0] * (1 - w) + drho[i0 + 1] * w
+            qs = min(max((rr - dr * (zz - Cz)) / Cr, -1.0), 1.0)
+            ss = math.sqrt(1.0 - qs * qs)
+            px[k] = rr * (cphi * qs - sphi * ss)
+            py[k] = rr * (sphi * qs + cphi * ss)
+            pz[k] = zz
+            m = 2 * ns - 1 - k
+            px[m] = rr * (cphi * qs + sphi * ss)
+            py[m] = rr * (sphi * qs - cphi * ss)
+            pz[m] = zz
+        bad = not ok
+        fx, fy, cx, cy = Kp[b, 0], Kp[b, 1], Kp[b, 2], Kp[b, 3]
+        d = Dp[b]
+        for k in range(2 * ns):
+            X = R[0, 0] * px[k] + R[0, 1] * py[k] + R[0, 2] * pz[k] + t[0]
+            Y = R[1, 0] * px[k] + R[1, 1] * py[k] + R[1, 2] * pz[k] + t[1]
+            Z = R[2, 0] * px[k] + R[2, 1] * py[k] + R[2, 2] * pz[k] + t[2]
+            if Z < near:
+                bad = True
+                Z = near
+            inv_z = 1.0 / Z
+            x = X * inv_z
+            y = Y * inv_z
+            if distorted:
+                r2 = x * x + y * y
+                r4 = r2 * r2
+                r6 = r4 * r2
+                radial = ((1 + d[0] * r2 + d[1] * r4 + d[4] * r6)
+                          / (1 + d[5] * r2 + d[6] * r4 + d[7] * r6))
+                a1 = 2 * x * y
+                xd = x * radial + d[2] * a1 + d[3] * (r2 + 2 * x * x) + d[8] * r2 + d[9] * r4
+                yd = y * radial + d[2] * (r2 + 2 * y * y) + d[3] * a1 + d[10] * r2 + d[11] * r4
+                x, y = xd, yd
+            out[b, k, 0] = fx * x + cx
+            out[b, k, 1] = fy * y + cy
+        if bad:
+            out[b] = np.nan
+    return out

@@ -1,0 +1,118 @@
+"""The compiled synthesis (``Synthesizer.render_whole``, numba) against the
+numpy path it follows."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hiatrack.body import default_model
+from hiatrack.body.pose import POSE_INDEX, UNIT_NAMES, UNIT_PARAMETERS
+from hiatrack.errors import HiatrackError
+from hiatrack.geometry import rodrigues_to_matrix
+from hiatrack.render import synthesis
+from hiatrack.render.synthesis import Synthesizer, compiled_kernels
+from hiatrack.synth.rig import RigSpec, corner_rig
+from tests.render.test_synthesis import open_pose
+
+pytestmark = pytest.mark.skipif(compiled_kernels() is None, reason="numba not importable")
+
+
+@pytest.fixture(scope="module")
+def model():
+    return default_model()
+
+
+@pytest.fixture(scope="module")
+def synth(model):
+    rig = corner_rig(RigSpec(size=(320, 240)), rng=np.random.default_rng(0))
+    return Synthesizer(model, rig.cameras)
+
+
+def moved(pose, unit, rng, n):
+    """n hypotheses moving ``unit``'s parameters of ``pose`` at random."""
+    hyp = np.repeat(pose[None], n, axis=0)
+    for name in UNIT_PARAMETERS[UNIT_NAMES[unit]]:
+        i = POSE_INDEX[name]
+        hyp[:, i] += rng.normal(0, 40.0 if i < 3 else 8.0, n)
+    return hyp
+
+
+def assert_same(got, want, n):
+    """Equal contours, but for a few pixels where two surfaces cross within
+    the Newton tolerance of a ray (counted over everything)."""
+    assert sorted(got) == sorted(want)
+    total = differ = 0
+    for u in want:
+        for g, w in zip(got[u], want[u]):
+            assert g.camera == w.camera and g.size == w.size
+            for h in range(n):
+                a, b = g.contour(h), w.contour(h)
+                total += len(b)
+                if not np.array_equal(a, b):
+                    differ += len(set(map(tuple, a)) ^ set(map(tuple, b)))
+                # Row-major order, as render's.
+                order = np.lexsort((a[:, 0], a[:, 1]))
+                assert np.array_equal(order, np.arange(len(a)))
+    assert total > 1000
+    assert differ <= 1e-4 * total
+
+
+@pytest.mark.parametrize("unit", range(5))
+def test_render_whole_equals_render_changed_units(model, synth, unit):
+    rng = np.random.default_rng(10 + unit)
+    pose = open_pose(model, rng)
+    hyp = moved(pose, unit, rng, 6)
+    units = range(5) if unit == 0 else None
+    got = synth.render_whole(pose[None], 0, hyp, units=units, unit=unit)
+    want = synth.render_changed_units(pose[None], 0, unit, hyp,
+                                      units=range(5) if unit == 0 else None)
+    assert_same(got, want, len(hyp))
+
+
+def test_render_whole_two_people_and_hanging_limbs(model, synth):
+    rng = np.random.default_rng(3)
+    a, b = open_pose(model, rng), open_pose(model, rng)
+    a[0:2], b[0:2] = [-150, 0], [150, 80]
+    b[6:14] = [5, 0, 0, 10, 5, 0, 0, 10]      # arms hanging against the torso
+    base = np.stack([a, b])
+    for unit in (0, 1, 4):
+        hyp = moved(b, unit, rng, 5)
+        units = (0, 1, 2) if unit == 0 else None
+        got = synth.render_whole(base, 1, hyp, units=units, unit=unit)
+        want = synth.render_changed_units(base, 1, unit, hyp, units=units)
+        assert_same(got, want, len(hyp))
+
+
+def test_render_whole_checks_and_falls_back(model, synth, monkeypatch):
+    rng = np.random.default_rng(5)
+    pose = open_pose(model, rng)
+    hyp = moved(pose, 1, rng, 3)
+    with pytest.raises(HiatrackError, match="change parameters outside"):
+        synth.render_whole(pose[None], 0, moved(pose, 0, rng, 2), unit="l_arm")
+    with pytest.raises(HiatrackError, match="only units that move"):
+        synth.render_whole(pose[None], 0, hyp, units=["r_arm"], unit="l_arm")
+    compiled = synth.render_whole(pose[None], 0, hyp, unit="l_arm")
+    monkeypatch.setattr(synthesis, "compiled_kernels", lambda: None)
+    plain = synth.render_whole(pose[None], 0, hyp, unit="l_arm")
+    assert_same(compiled, plain, len(hyp))
+
+
+def test_revolution_outlines_equal_numpy(synth, monkeypatch):
+    """The compiled outline of a part of revolution is the numpy one, bit
+    for bit, NaN rows (part behind the camera, camera inside) included."""
+    rng = np.random.default_rng(2)
+    outline = synth._outline(0, 5)                    # an upper arm
+    assert isinstance(outline, synthesis._RevolutionOutline)
+    cam = synth._cams[0]
+    R = rodrigues_to_matrix(rng.normal(0, 1.5, (60, 3)))
+    c = rng.normal(0, 400, (60, 3)) + [0, 0, 1500]
+    c[:3] = -np.asarray(cam.R).T @ np.asarray(cam.t)   # at the camera centre
+    c[3:6] = (-np.asarray(cam.R).T @ np.asarray(cam.t)
+              + np.asarray(cam.R).T @ [0, 0, 100.0])  # just in front of it
+    Rc, tc = synthesis._compose(cam.R, cam.t, R, c)
+    got = outline.polygons(Rc, tc, cam)
+    monkeypatch.setattr(synthesis, "compiled_kernels", lambda: None)
+    want = outline.polygons(Rc, tc, cam)
+    assert np.isnan(want[:6]).all(axis=(1, 2)).sum() >= 4
+    np.testing.assert_array_equal(got, want)
