@@ -11,6 +11,11 @@ and hanging beside the torso ("hanging"), where the arm's silhouette lies
 over the torso's in the oblique views and the upper arm's top is inside the
 torso, so that most of its pixels need a per-pixel depth test.
 
+``render_whole`` is the compiled z-buffer the tracker scores its hypotheses
+with (every part redrawn per hypothesis; the outlines of the parts that do
+not move kept between calls): the same arm batches, and a batch of
+whole-body hypotheses (the root moved by up to 30 mm).
+
 Usage: python bench/bench_synthesis.py [--batch N] [--repeat N] [--size WxH]
 """
 
@@ -85,6 +90,20 @@ def main(argv=None) -> int:
                 frame = best / args.batch * 1100
                 print(f"{'':>10} {'-> 1,100-hypothesis frame':>34} {frame * 1e3:9.1f} ms "
                       f"(target 250 ms)")
+            # The compiled z-buffer (the tracker's path): every part redrawn.
+            synth.render_whole(b, 0, h, unit="l_arm")         # warm: compiled, outlines kept
+            best, _ = _best(lambda s=synth, b=b, h=h: s.render_whole(b, 0, h, unit="l_arm"),
+                            args.repeat)
+            what = f"render_whole ({args.batch} arm{name})"
+            print(f"{size[0]}x{size[1]:<4} {what:>34} {best * 1e3:9.2f} "
+                  f"{n_cam * args.batch / best:9.0f}")
+        whole = np.repeat(base[None], args.batch, axis=0)
+        whole[:, :3] += np.random.default_rng(3).uniform(-30.0, 30.0, (args.batch, 3))
+        synth.render_whole(base, 0, whole)
+        best, _ = _best(lambda s=synth, w=whole: s.render_whole(base, 0, w), args.repeat)
+        what = f"render_whole ({args.batch} whole-body)"
+        print(f"{size[0]}x{size[1]:<4} {what:>34} {best * 1e3:9.2f} "
+              f"{n_cam * args.batch / best:9.0f}")
     return 0
 
 

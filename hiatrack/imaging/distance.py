@@ -7,7 +7,11 @@ distance of a point set (eq. 3.8) is a sum of map values read at the points.
 Two metrics:
 
 * ``"euclidean"`` (default): the exact Euclidean distance,
-  ``cv2.distanceTransform(..., DIST_L2, DIST_MASK_PRECISE)``.
+  ``cv2.distanceTransform(..., DIST_L2, DIST_MASK_PRECISE)``, rounded to
+  the float32 nearest ``sqrt(k)`` for the integer squared distance ``k``
+  (:func:`exact_euclidean`): OpenCV's values vary in the last bit with the
+  memory alignment of the image, and scores built on them would vary with
+  it.
 * ``"chamfer23"``: the 2-3 chamfer distance of the dissertation's two-pass
   algorithm (§3.4), local distances 2 (edge neighbour) and 3 (diagonal
   neighbour). It equals the shortest 8-connected path with those weights,
@@ -77,10 +81,34 @@ def distance_map(features, shape=None, *, metric: str = "euclidean") -> np.ndarr
         return np.full(mask.shape, NO_FEATURES, np.float32)
     if metric == "chamfer23":
         return chamfer_23(mask)
+    return exact_euclidean(np.where(mask, 0, 255).astype(np.uint8))
+
+
+def exact_euclidean(src) -> np.ndarray:
+    """Exact Euclidean distance transform of a uint8 image (0 = feature),
+    the same float32 value for the same distance wherever the image lies in
+    memory.
+
+    ``cv2.distanceTransform`` with ``DIST_MASK_PRECISE`` is exact up to
+    float32 rounding, and which way a value rounds depends on the image's
+    memory alignment (its vectorized and scalar paths differ in the last
+    bit). The squared distance between pixels is an integer ``k``,
+    recovered by rounding (exact for distances under ~2,000 px); the
+    result is ``sqrt(k)`` rounded once to float32.
+
+    Parameters
+    ----------
+    src : (H, W) uint8
+        0 at feature pixels (at least one), non-zero elsewhere.
+
+    Returns
+    -------
+    (H, W) float32
+    """
     import cv2
 
-    src = np.where(mask, 0, 255).astype(np.uint8)
-    return cv2.distanceTransform(src, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    d = cv2.distanceTransform(src, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    return np.sqrt(np.rint(np.square(d, dtype=np.float64))).astype(np.float32)
 
 
 def _as_mask(features, shape) -> np.ndarray:
@@ -166,10 +194,8 @@ def box_distance_map(points_px, box) -> np.ndarray:
     -------
     (y1 - y0 + 1, x1 - x0 + 1) float32, pixels
     """
-    import cv2
-
     x0, y0, x1, y1 = (int(v) for v in box)
     src = np.full((y1 - y0 + 1, x1 - x0 + 1), 255, np.uint8)
     pts = np.asarray(points_px)
     src[pts[:, 1] - y0, pts[:, 0] - x0] = 0
-    return cv2.distanceTransform(src, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    return exact_euclidean(src)

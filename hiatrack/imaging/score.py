@@ -28,6 +28,7 @@ import numpy as np
 
 from hiatrack.errors import HiatrackError
 from hiatrack.imaging.chamfer import DEFAULT_CHAMFER, ChamferConfig, robust_means
+from hiatrack.imaging.distance import exact_euclidean
 
 AGGREGATES = ("sum", "mean")
 METHODS = ("auto", "pairs", "box")
@@ -237,7 +238,6 @@ def _scene_distances_pairs(model_points, offsets, scene_points, threshold,
 def _scene_distances(model_points, offsets, scene_points, shape, threshold):
     """(N, S) distance of every scene point to each hypothesis' contour
     (``inf`` where farther than the threshold's box, or no contour)."""
-    import cv2
 
     n_hyp = offsets.size - 1
     h, w = shape
@@ -257,8 +257,6 @@ def _scene_distances(model_points, offsets, scene_points, shape, threshold):
     y1 = np.minimum(np.maximum.reduceat(my, starts) + grow, h - 1)
     inside = ((sx[None] >= x0[:, None]) & (sx[None] <= x1[:, None])
               & (sy[None] >= y0[:, None]) & (sy[None] <= y1[:, None]))
-    dist = cv2.DIST_L2
-    precise = cv2.DIST_MASK_PRECISE
     # The map is computed on the bounding box of the contour and the scene
     # points inside the θ box: exact there, as every model point is inside.
     bx0 = np.minimum(np.minimum.reduceat(mx, starts), np.where(inside, sx, w).min(axis=1))
@@ -274,6 +272,6 @@ def _scene_distances(model_points, offsets, scene_points, shape, threshold):
         src = np.full((by1[i] - oy + 1, bx1[i] - ox + 1), 255, np.uint8)
         pts = model_points[offsets[hyp]:offsets[hyp + 1]]
         src[pts[:, 1] - oy, pts[:, 0] - ox] = 0
-        dmap = cv2.distanceTransform(src, dist, precise)
+        dmap = exact_euclidean(src)
         out[hyp, sel] = dmap[sy[sel] - oy, sx[sel] - ox]
     return out

@@ -340,11 +340,15 @@ def _one_view(poly, places, surfaces, group, same, want, W, H, xn, yn, rows, box
     return n_out
 
 
-@numba.njit(cache=True, error_model="numpy", parallel=True)
+@numba.njit(cache=True, error_model="numpy")
 def whole_contours(poly, places, surfaces, group, want, W, H, xn, yn):
     """Occluding contours of the wanted groups for a batch of hypotheses
-    in several cameras of one image size; the (camera, hypothesis) pairs
-    run in parallel threads.
+    in several cameras of one image size.
+
+    One thread: with numba's parallel loop over the (camera, hypothesis)
+    pairs, a second process on this 2-core machine (another tracking run,
+    or the test suite's second worker) made it 8 times slower (diagnostic
+    run).
 
     Parameters
     ----------
@@ -392,7 +396,7 @@ def whole_contours(poly, places, surfaces, group, want, W, H, xn, yn):
             cap = max(cap, (X1 - X0 + 1) * (Y1 - Y0 + 1))
     slabs = np.empty((n, cap, 3), np.int32)
     counts = np.zeros(n, np.int64)
-    for it in numba.prange(n):
+    for it in range(n):
         ci, bi = it // B, it % B
         counts[it] = _one_view(poly[ci, bi], places[ci, bi], surfaces, group, same, want, W, H,
                                xn[ci], yn[ci], rows[it], boxes[it], slabs[it])
@@ -514,4 +518,164 @@ def revolution_polygons(z, rho, drho, cheb, Rc, tc, Kp, Dp, distorted, near):
             out[b, k, 1] = fy * y + cy
         if bad:
             out[b] = np.nan
+    return out
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _spow(x, e):
+    """``sign(x) |x|^e`` (``signed_power``)."""
+    return _sign(x) * abs(x) ** e
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _project(X, Y, Z, fx, fy, cx, cy, d, distorted):
+    """:meth:`_Cam.project <hiatrack.render.synthesis._Cam.project>` of one point."""
+    inv_z = 1.0 / Z
+    x = X * inv_z
+    y = Y * inv_z
+    if distorted:
+        r2 = x * x + y * y
+        r4 = r2 * r2
+        r6 = r4 * r2
+        radial = (1 + d[0] * r2 + d[1] * r4 + d[4] * r6) / (1 + d[5] * r2 + d[6] * r4 + d[7] * r6)
+        a1 = 2 * x * y
+        xd = x * radial + d[2] * a1 + d[3] * (r2 + 2 * x * x) + d[8] * r2 + d[9] * r4
+        yd = y * radial + d[2] * (r2 + 2 * y * y) + d[3] * a1 + d[10] * r2 + d[11] * r4
+        x, y = xd, yd
+    return fx * x + cx, fy * y + cy
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _cross(o, a, b):
+    return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _hull(pts, n, out):
+    """Convex hull of ``pts[:n]`` (Andrew's monotone chain, collinear points
+    dropped) into ``out``, counter-clockwise in (x, y); returns its size."""
+    # Sorted by x, then y (a stable sort on y, then on x).
+    order = np.argsort(pts[:n, 1], kind="mergesort")
+    order = order[np.argsort(pts[order, 0], kind="mergesort")]
+    k = 0
+    for i in range(n):
+        p = pts[order[i]]
+        while k >= 2 and _cross(out[k - 2], out[k - 1], p) <= 0.0:
+            k -= 1
+        out[k, 0], out[k, 1] = p[0], p[1]
+        k += 1
+    lower = k + 1
+    for i in range(n - 2, -1, -1):
+        p = pts[order[i]]
+        while k >= lower and _cross(out[k - 2], out[k - 1], p) <= 0.0:
+            k -= 1
+        out[k, 0], out[k, 1] = p[0], p[1]
+        k += 1
+    return k - 1
+
+
+@numba.njit(cache=True, error_model="numpy")
+def hull_polygons(shape, u, v, s, N, grid, Rc, tc, Kp, Dp, distorted, near):
+    """:meth:`_HullOutline.polygons <hiatrack.render.synthesis._HullOutline.polygons>`
+    instance by instance: the contour generator located on the rings and
+    meridians of the surface grid, put back on the surface, projected, and
+    its convex hull.
+
+    Parameters
+    ----------
+    shape : (8,) float64
+        ``a, a1, a2, a3, e1, e2, t1, t2``.
+    u, v : (n_u,), (n_v,) float64
+        Grid latitudes and longitudes.
+    s, N : (n_u, n_v), (n_u, n_v, 3) float64
+        ``n · p`` and the outward normals ``n`` at the grid points.
+    grid : (G, 3) float64
+        The surface grid points (the poles once).
+    Rc, tc, Kp, Dp, distorted, near
+        As :func:`revolution_polygons`.
+
+    Returns
+    -------
+    polys : (B, V, 2) float64
+        Hull vertices, each polygon padded by repeating its last vertex;
+        NaN where the part reaches behind ``near``.
+    """
+    a, a1, a2, a3, e1, e2, t1, t2 = (shape[0], shape[1], shape[2], shape[3], shape[4],
+                                     shape[5], shape[6], shape[7])
+    B = Rc.shape[0]
+    n_u, n_v = u.size, v.size
+    du, dv = u[1] - u[0], 2 * np.pi / n_v
+    cap = 2 * n_u * n_v + grid.shape[0]
+    pts = np.empty((cap, 2))
+    hulls = np.empty((B, cap + 1, 2))
+    sizes = np.zeros(B, np.int64)
+    g = np.empty((n_u, n_v))
+    for b in range(B):
+        R = Rc[b]
+        t = tc[b]
+        fx, fy, cx, cy = Kp[b, 0], Kp[b, 1], Kp[b, 2], Kp[b, 3]
+        d = Dp[b]
+        behind = False
+        for k in range(grid.shape[0]):
+            Z = R[2, 0] * grid[k, 0] + R[2, 1] * grid[k, 1] + R[2, 2] * grid[k, 2] + t[2]
+            if Z < near:
+                behind = True
+                break
+        if behind:
+            sizes[b] = -1
+            continue
+        Cx = -(R[0, 0] * t[0] + R[1, 0] * t[1] + R[2, 0] * t[2])
+        Cy = -(R[0, 1] * t[0] + R[1, 1] * t[1] + R[2, 1] * t[2])
+        Cz = -(R[0, 2] * t[0] + R[1, 2] * t[1] + R[2, 2] * t[2])
+        for i in range(n_u):
+            for j in range(n_v):
+                g[i, j] = s[i, j] - (N[i, j, 0] * Cx + N[i, j, 1] * Cy + N[i, j, 2] * Cz)
+        m = 0
+        for i in range(n_u):
+            for j in range(n_v):
+                for along in range(2):
+                    if along == 0:
+                        jn = (j + 1) % n_v
+                        g0, g1 = g[i, j], g[i, jn]
+                        if (g0 > 0) == (g1 > 0):
+                            continue
+                        uu, vv = u[i], v[j] + g0 / (g0 - g1) * dv
+                    else:
+                        if i == n_u - 1:
+                            continue
+                        g0, g1 = g[i, j], g[i + 1, j]
+                        if (g0 > 0) == (g1 > 0):
+                            continue
+                        uu, vv = u[i] + g0 / (g0 - g1) * du, v[j]
+                    cu = _spow(math.cos(uu), e1)
+                    pz = a * a3 * _spow(math.sin(uu), e1)
+                    ex = a * a1 * cu * _spow(math.cos(vv), e2)
+                    ey = a * a2 * cu * _spow(math.sin(vv), e2)
+                    zr = pz / (a * a3)
+                    px = (t1 * zr + 1.0) * ex
+                    py = (t2 * zr + 1.0) * ey
+                    X = R[0, 0] * px + R[0, 1] * py + R[0, 2] * pz + t[0]
+                    Y = R[1, 0] * px + R[1, 1] * py + R[1, 2] * pz + t[1]
+                    Z = R[2, 0] * px + R[2, 1] * py + R[2, 2] * pz + t[2]
+                    pts[m, 0], pts[m, 1] = _project(X, Y, max(Z, near),
+                                                    fx, fy, cx, cy, d, distorted)
+                    m += 1
+        if m < 3:                                 # no outline found: the grid's hull
+            m = 0
+            for k in range(grid.shape[0]):
+                X = R[0, 0] * grid[k, 0] + R[0, 1] * grid[k, 1] + R[0, 2] * grid[k, 2] + t[0]
+                Y = R[1, 0] * grid[k, 0] + R[1, 1] * grid[k, 1] + R[1, 2] * grid[k, 2] + t[1]
+                Z = R[2, 0] * grid[k, 0] + R[2, 1] * grid[k, 1] + R[2, 2] * grid[k, 2] + t[2]
+                pts[m, 0], pts[m, 1] = _project(X, Y, Z, fx, fy, cx, cy, d, distorted)
+                m += 1
+        sizes[b] = _hull(pts, m, hulls[b])
+    V = max(1, sizes.max())
+    out = np.empty((B, V, 2))
+    for b in range(B):
+        n = sizes[b]
+        if n < 1:
+            out[b] = np.nan
+            continue
+        out[b, :n] = hulls[b, :n]
+        out[b, n:] = hulls[b, n - 1]
     return out

@@ -108,6 +108,8 @@ UNIT_PARTS = tuple(tuple(int(k) for k in np.flatnonzero(UNIT_INDEX_OF_PART == u)
 _UNIT_POSE_INDEX = {u: np.array([POSE_INDEX[n] for n in UNIT_PARAMETERS[u]]) for u in UNIT_NAMES}
 #: Closest distance (mm, camera frame z) at which a part is drawn.
 NEAR_MM = 1.0
+#: Outlines of parts that do not move kept by ``render_whole`` (64 bases).
+_STILL_OUTLINES = 64 * N_PARTS
 
 
 # --------------------------------------------------------------------------
@@ -321,17 +323,11 @@ class _RevolutionOutline:
         (B, 3); rows with the camera inside the part come back NaN."""
         kern = compiled_kernels()
         if kern is not None:
-            B = len(Rc)
-            if isinstance(cam, _CamStack):
-                Kp, Dp, distorted = cam.Kp, cam.Dp, cam.distorted
-            else:
-                Kp, Dp = np.array([cam.K] * B, np.float64), np.array([cam.dist] * B, np.float64)
-                distorted = any(cam.dist)
+            Kp, Dp, distorted = _camera_rows(cam, len(Rc))
             return kern.revolution_polygons(self.z, self.rho, self.drho, self.cheb,
                                             np.ascontiguousarray(Rc, np.float64),
-                                            np.ascontiguousarray(tc, np.float64),
-                                            np.ascontiguousarray(Kp), np.ascontiguousarray(Dp),
-                                            bool(distorted), NEAR_MM)
+                                            np.ascontiguousarray(tc, np.float64), Kp, Dp,
+                                            distorted, NEAR_MM)
         # Camera centre in the part frame: -Rc^T tc.
         Cx = -(Rc[:, 0, 0] * tc[:, 0] + Rc[:, 1, 0] * tc[:, 1] + Rc[:, 2, 0] * tc[:, 2])
         Cy = -(Rc[:, 0, 1] * tc[:, 0] + Rc[:, 1, 1] * tc[:, 1] + Rc[:, 2, 1] * tc[:, 2])
@@ -411,6 +407,9 @@ class _HullOutline:
         self.du, self.dv = u[1] - u[0], 2 * np.pi / n_v
         self.N = N
         self.s = np.sum(N * P, axis=-1)
+        self._shape_row = np.array([shape.a, shape.a1, shape.a2, shape.a3, shape.e1, shape.e2,
+                                    shape.t1, shape.t2], np.float64)
+        self._grid = np.ascontiguousarray(np.stack([self.gx, self.gy, self.gz], axis=1))
 
     def _generator(self, C):
         """Contour-generator points (M, 3), part frame, and the instance of
@@ -434,8 +433,17 @@ class _HullOutline:
 
     def polygons(self, Rc, tc, cam: _Cam):
         """List of B (V_b, 2) float64 hull polygons (NaN (1, 2) when the part
-        reaches behind the camera)."""
+        reaches behind the camera); compiled, (B, V, 2) with each polygon
+        padded by repeating its last vertex."""
         import cv2
+
+        kern = compiled_kernels()
+        if kern is not None:
+            Kp, Dp, distorted = _camera_rows(cam, len(Rc))
+            return kern.hull_polygons(self._shape_row, self.u, self.v, self.s, self.N,
+                                      self._grid, np.ascontiguousarray(Rc, np.float64),
+                                      np.ascontiguousarray(tc, np.float64), Kp, Dp, distorted,
+                                      NEAR_MM)
 
         B = len(Rc)
         Zg = (Rc[:, 2, 0, None] * self.gx + Rc[:, 2, 1, None] * self.gy
@@ -462,6 +470,16 @@ class _HullOutline:
             idx = cv2.convexHull(q.astype(np.float32), returnPoints=False)[:, 0]
             out.append(q[idx])
         return out
+
+
+def _camera_rows(cam, B):
+    """Per-instance intrinsics (B, 4), distortion (B, 12) and whether any is
+    distorted, of a :class:`_Cam` or :class:`_CamStack` (compiled outlines)."""
+    if isinstance(cam, _CamStack):
+        return (np.ascontiguousarray(cam.Kp), np.ascontiguousarray(cam.Dp),
+                bool(cam.distorted))
+    return (np.array([cam.K] * B, np.float64), np.array([cam.dist] * B, np.float64),
+            bool(any(cam.dist)))
 
 
 def _camera_in_part(Rc, tc):
@@ -1550,14 +1568,15 @@ class Synthesizer:
         search's successive parents mostly share most parts' placements)."""
         cache = self._kernel_cache.setdefault("still", {})
         keys = [(int(g), R[j].tobytes(), c[j].tobytes()) for j, g in enumerate(parts)]
-        todo = [j for j, key in enumerate(keys) if key not in cache]
+        got = [cache.get(key) for key in keys]
+        todo = [j for j, hit in enumerate(got) if hit is None]
         if todo:
             polys, places = self._whole_inputs(R[todo][None], c[todo][None], parts[todo])
             for i, j in enumerate(todo):
-                if len(cache) >= 64 * N_PARTS:
+                got[j] = (polys[:, 0, i], places[:, 0, i])
+                if len(cache) >= _STILL_OUTLINES:
                     cache.pop(next(iter(cache)))
-                cache[keys[j]] = (polys[:, 0, i], places[:, 0, i])
-        got = [cache[key] for key in keys]
+                cache[keys[j]] = got[j]
         V = max(g[0].shape[1] for g in got)
         polys = np.empty((len(self._cams), 1, len(parts), V, 2))
         for j, (poly, _) in enumerate(got):

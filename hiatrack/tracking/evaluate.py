@@ -10,15 +10,16 @@ the stage's units.
 
 Best-first expansion evaluates the neighbours of one parent, each changed in
 one parameter. A neighbour that changes a limb parameter moves only that
-limb: only its contour is synthesized (``render_changed``) and only its unit
-is re-scored, the other units' scores are the parent's. That is exact
-except where the moved limb starts or stops covering another unit's
-outline in some view (an arm in front of the torso hides part of the
+limb: only its unit is re-scored, the other units' scores are the parent's.
+That is exact except where the moved limb starts or stops covering another
+unit's outline in some view (an arm in front of the torso hides part of the
 torso's contour); those few pixels of the other unit are not re-scored
 (``exact=True`` re-synthesizes every unit of the stage for every
 neighbour, at several times the cost). A neighbour that changes a torso
-parameter moves the whole person, and every unit of the stage is
-synthesized from one rasterization (``render_changed_units``).
+parameter moves the whole person, and every unit of the stage is scored.
+Either way the hypotheses are synthesized by ``Synthesizer.render_whole``
+(every part drawn into a compiled z-buffer per hypothesis and camera; the
+outlines of the parts that do not move are computed once).
 """
 
 from __future__ import annotations

@@ -79,6 +79,28 @@ def test_euclidean_map_equals_brute_force(seed):
     np.testing.assert_allclose(got, brute_nearest(shape, pts, "euclidean"), atol=1e-4)
 
 
+def test_euclidean_map_is_the_rounded_square_root_wherever_it_lies():
+    """sqrt of the integer squared distance, rounded once to float32 (what
+    float32 brute force gives), and the same for an image at any memory
+    offset (OpenCV's own values differ from it in the last bit)."""
+    from hiatrack.imaging.distance import exact_euclidean
+
+    rng = np.random.default_rng(7)
+    shape = (61, 47)
+    pts = random_points(rng, 30, shape)
+    src = np.full(shape, 255, np.uint8)
+    src[pts[:, 1], pts[:, 0]] = 0
+    ys, xs = np.mgrid[0:shape[0], 0:shape[1]]
+    d2 = ((ys[..., None] - pts[:, 1]) ** 2 + (xs[..., None] - pts[:, 0]) ** 2).min(axis=2)
+    want = np.sqrt(d2.astype(np.float32))
+    np.testing.assert_array_equal(exact_euclidean(src), want)
+    for offset in (1, 3, 17, 33):
+        buf = np.empty(src.size + offset, np.uint8)
+        moved = buf[offset:].reshape(shape)
+        moved[...] = src
+        np.testing.assert_array_equal(exact_euclidean(moved), want)
+
+
 def test_distance_map_without_features_is_infinite():
     for metric in ("euclidean", "chamfer23"):
         d = distance_map(np.zeros((4, 6), bool), metric=metric)

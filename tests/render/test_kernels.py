@@ -116,3 +116,37 @@ def test_revolution_outlines_equal_numpy(synth, monkeypatch):
     want = outline.polygons(Rc, tc, cam)
     assert np.isnan(want[:6]).all(axis=(1, 2)).sum() >= 4
     np.testing.assert_array_equal(got, want)
+
+
+def test_render_whole_keeps_few_outlines(model, synth, monkeypatch):
+    """The outlines of the parts that do not move are kept, a few bases'
+    worth: with room for fewer than one base's, the contours are the same."""
+    rng = np.random.default_rng(8)
+    pose = open_pose(model, rng)
+    hyp = moved(pose, 3, rng, 4)
+    want = synth.render_changed_units(pose[None], 0, 3, hyp)
+    monkeypatch.setattr(synthesis, "_STILL_OUTLINES", 3)
+    synth._kernel_cache.pop("still", None)
+    for _ in range(2):
+        assert_same(synth.render_whole(pose[None], 0, hyp, unit=3), want, len(hyp))
+        assert len(synth._kernel_cache["still"]) <= 3
+
+
+def test_render_same_with_compiled_outlines(model, synth, monkeypatch):
+    """``render`` with the compiled outlines (hull by monotone chain) and
+    with the numpy ones (``cv2.convexHull``): the same labels and contours."""
+    rng = np.random.default_rng(6)
+    poses = [open_pose(model, rng) for _ in range(4)]
+    compiled = [synth.render(p) for p in poses]
+    monkeypatch.setattr(synthesis, "compiled_kernels", lambda: None)
+    plain = [synth.render(p) for p in poses]
+    pixels = differ = 0
+    for a, b in zip(compiled, plain):
+        for va, vb in zip(a, b):
+            pixels += int((vb.labels > 0).sum())
+            differ += int((va.labels != vb.labels).sum())
+            for u in range(5):
+                pa, pb = va.contours[0][u], vb.contours[0][u]
+                differ += len(set(map(tuple, pa)) ^ set(map(tuple, pb)))
+    assert pixels > 10_000
+    assert differ <= 1e-4 * pixels
