@@ -1,34 +1,45 @@
-"""Compiled (numba) z-buffer synthesis of whole people (§3.5).
+"""Compiled (numba) synthesis of whole people (§3.5): outlines and z-buffer.
 
 This module imports numba at its top: import it only through
 :func:`hiatrack.render.synthesis.compiled_kernels`, which returns None when
 numba cannot be imported (the numpy path then runs instead), so that
 ``import hiatrack`` and ``hiatrack --help`` never load numba.
 
-:func:`whole_contours` draws, for a batch of hypotheses of one camera, every
-part's silhouette polygon (the outlines of :mod:`hiatrack.render.synthesis`,
-computed there in numpy) into one window, and finds the occluding contours
-of the units asked for. It follows the rules of
-:class:`~hiatrack.render.synthesis.Synthesizer` step by step:
+* :func:`revolution_polygons` and :func:`hull_polygons`: the silhouette
+  polygons of :class:`~hiatrack.render.synthesis._RevolutionOutline`
+  (operation for operation: bit-identical) and of
+  :class:`~hiatrack.render.synthesis._HullOutline` (the same contour-
+  generator points; their hull by Andrew's monotone chain instead of
+  ``cv2.convexHull``), instance by instance.
+* :func:`whole_contours` draws, for a batch of hypotheses in several
+  cameras, every part's polygon into one window per hypothesis and camera,
+  and finds the occluding contours of the units asked for, following the
+  rules of :class:`~hiatrack.render.synthesis.Synthesizer`:
 
-* rasterization: the pixel-centre rule of
-  :func:`~hiatrack.render.synthesis.polygon_spans` (the same operations, so
-  the same spans);
-* depth only where it matters: at pixels covered by two parts or more, and
-  at pixels whose 4-neighbourhood holds two units (or people), every
-  covering part's front surface is found by the safeguarded Newton method
-  of :meth:`_Surface.front <hiatrack.render.synthesis._Surface.front>`
-  (same steps, same stopping rule) and the nearest shows;
-* contours: a pixel showing unit ``U`` is a contour pixel of ``U`` when a
-  4-neighbour inside the image shows the background, or another unit whose
-  surface there is farther (:func:`~hiatrack.render.synthesis.unit_contours_from_depth`'s
-  rule).
+  - rasterization: the pixel-centre rule of
+    :func:`~hiatrack.render.synthesis.polygon_spans` (the same operations,
+    so the same spans);
+  - depth only where it matters: at pixels covered by two parts or more,
+    and at pixels whose 4-neighbourhood holds two units (or people), every
+    covering part's front surface is found by the safeguarded Newton
+    method of :meth:`_Surface.front <hiatrack.render.synthesis._Surface.front>`
+    (same steps, same stopping rule) and the nearest shows;
+  - contours: a pixel showing unit ``U`` is a contour pixel of ``U`` when a
+    4-neighbour inside the image shows the background, or another unit
+    whose surface there is farther
+    (:func:`~hiatrack.render.synthesis.unit_contours_from_depth`'s rule).
 
-The numpy path decides the last comparison without solving for ``U``'s own
-depth (:meth:`_Surface.before`, exact); here both depths come from Newton's
-method (within ``1e-3`` mm), so the two can differ where two surfaces cross
-within that distance of a pixel's ray: a few pixels in 100,000
-(``tests/render/test_kernels.py``).
+  The numpy path decides the last comparison without solving for ``U``'s
+  own depth (:meth:`_Surface.before`, exact); here both depths come from
+  Newton's method (steps below ``1e-3`` mm), so the two can differ where
+  two surfaces cross within about that distance of a pixel's ray
+  (``tests/render/test_kernels.py`` allows 1 contour pixel in 10,000; none
+  differed in its cases).
+
+No ``fastmath``: LLVM neither reassociates nor fuses, so the same
+operations give the numpy path's numbers. ``error_model="numpy"``: a
+division by zero gives inf or NaN (as in numpy), which the Newton
+safeguards and the NaN polygons expect.
 """
 
 from __future__ import annotations
@@ -38,7 +49,7 @@ import math
 import numba
 import numpy as np
 
-#: Column layout of the per-part surface rows (``surface_rows``).
+#: Column layout of the per-part surface rows (``Synthesizer._whole_static``).
 S_L, S_RX, S_RY, S_T1, S_T2, S_HX, S_HY, S_HZ, S_A, S_B, S_C, S_M = range(12)
 N_SURFACE = 12
 
@@ -386,25 +397,26 @@ def whole_contours(poly, places, surfaces, group, want, W, H, xn, yn):
         for k in range(P):
             if group[k] == group[p]:
                 same[p] |= np.int64(1) << k
-    rows = np.empty((n, P, 2), np.int64)
-    boxes = np.empty((n, 4), np.int64)
-    cap = 1
-    for it in range(n):
-        X0, Y0, X1, Y1 = _window(poly[it // B, it % B], W, H, rows[it])
-        boxes[it, 0], boxes[it, 1], boxes[it, 2], boxes[it, 3] = X0, Y0, X1, Y1
-        if X1 >= X0:
-            cap = max(cap, (X1 - X0 + 1) * (Y1 - Y0 + 1))
-    slabs = np.empty((n, cap, 3), np.int32)
+    rows = np.empty((P, 2), np.int64)
+    box = np.empty(4, np.int64)
     counts = np.zeros(n, np.int64)
+    out = np.empty((4096, 3), np.int32)
+    n_out = 0
     for it in range(n):
         ci, bi = it // B, it % B
+        X0, Y0, X1, Y1 = _window(poly[ci, bi], W, H, rows)
+        box[0], box[1], box[2], box[3] = X0, Y0, X1, Y1
+        if X1 < X0:
+            continue
+        need = n_out + (X1 - X0 + 1) * (Y1 - Y0 + 1)   # at most every pixel
+        if need > out.shape[0]:
+            grown = np.empty((max(need, 2 * out.shape[0]), 3), np.int32)
+            grown[:n_out] = out[:n_out]
+            out = grown
         counts[it] = _one_view(poly[ci, bi], places[ci, bi], surfaces, group, same, want, W, H,
-                               xn[ci], yn[ci], rows[it], boxes[it], slabs[it])
-    out = np.empty((counts.sum(), 3), np.int32)
-    k = 0
-    for it in range(n):
-        out[k:k + counts[it]] = slabs[it, :counts[it]]
-        k += counts[it]
+                               xn[ci], yn[ci], rows, box, out[n_out:])
+        n_out += counts[it]
+    out = out[:n_out]
     return out, counts.reshape(C, B)
 
 

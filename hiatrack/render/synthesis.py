@@ -108,7 +108,8 @@ UNIT_PARTS = tuple(tuple(int(k) for k in np.flatnonzero(UNIT_INDEX_OF_PART == u)
 _UNIT_POSE_INDEX = {u: np.array([POSE_INDEX[n] for n in UNIT_PARAMETERS[u]]) for u in UNIT_NAMES}
 #: Closest distance (mm, camera frame z) at which a part is drawn.
 NEAR_MM = 1.0
-#: Outlines of parts that do not move kept by ``render_whole`` (64 bases).
+#: (part, placement) outlines of parts that do not move kept by ``render_whole``
+#: (64 bases' worth).
 _STILL_OUTLINES = 64 * N_PARTS
 
 
@@ -1564,8 +1565,9 @@ class Synthesizer:
 
     def _still_inputs(self, R, c, parts):
         """:meth:`_whole_inputs` of parts that do not move (R (M, 3, 3), c
-        (M, 3)), each part's outlines kept for its last 64 placements (a
-        search's successive parents mostly share most parts' placements)."""
+        (M, 3)), the outlines of the last ``_STILL_OUTLINES`` (part,
+        placement) pairs kept (a search's successive parents share most
+        parts' placements)."""
         cache = self._kernel_cache.setdefault("still", {})
         keys = [(int(g), R[j].tobytes(), c[j].tobytes()) for j, g in enumerate(parts)]
         got = [cache.get(key) for key in keys]

@@ -4,11 +4,8 @@ Defaults are the dissertation's (§3.7): angles searched ±15 degrees in steps
 of 5, positions ±10 cm in steps of 5 cm; the search space decomposed into
 torso (root position, torso elevation and abduction: 5 parameters, 200
 evaluations), then torso twist with both arms (9, 500), then the legs (8,
-400) — but for the torso twist, searched in the torso stage too (6
-parameters, 200): scored on the torso-head outline alone it follows a
-turning person, which a twist step in the arms stage, dragging both arms
-off their edges, did not (docs/tracking.md). Each stage is scored on the
-edges of the body units its parameters belong to.
+400). Each stage is scored on the edges of the body units its parameters
+belong to.
 
 TOML layout (every key optional; unknown keys are rejected)::
 
@@ -29,8 +26,7 @@ TOML layout (every key optional; unknown keys are rejected)::
     bounds = { torso_twist = 30.0 }
     [[search.stage]]               # the decomposition, in search order
     name = "torso"
-    parameters = ["root_x", "root_y", "root_z", "torso_elevation", "torso_abduction",
-                  "torso_twist"]
+    parameters = ["root_x", "root_y", "root_z", "torso_elevation", "torso_abduction"]
     budget = 200
     [[search.stage]]
     ...
@@ -114,8 +110,8 @@ class SearchStage:
 
 
 DEFAULT_STAGES = (
-    SearchStage("torso", ("root_x", "root_y", "root_z", "torso_elevation", "torso_abduction",
-                          "torso_twist"), 200),
+    SearchStage("torso", ("root_x", "root_y", "root_z", "torso_elevation", "torso_abduction"),
+                200),
     SearchStage("arms", ("torso_twist",) + POSE_NAMES[6:14], 500),
     SearchStage("legs", POSE_NAMES[14:22], 400),
 )

@@ -125,8 +125,7 @@ def test_config_round_trip_and_errors():
     cfg = TrackConfig()
     assert config_from_dict(config_to_dict(cfg)) == cfg
     assert [s.units for s in DEFAULT_STAGES] == [(0,), (0, 1, 2), (3, 4)]
-    assert [len(s.parameters) for s in DEFAULT_STAGES] == [6, 9, 8]
-    assert DEFAULT_STAGES[0].parameters[-1] == DEFAULT_STAGES[1].parameters[0] == "torso_twist"
+    assert [len(s.parameters) for s in DEFAULT_STAGES] == [5, 9, 8]
     assert [s.budget for s in DEFAULT_STAGES] == [200, 500, 400]
     s = SearchConfig()
     assert s.step_of("root_x") == 50 and s.bound_of("root_x") == 100
