@@ -61,6 +61,12 @@ def bench(recording: Path, n_frames: int, label: str) -> None:
     tracker = Tracker(model, layout.rig.cameras)
     bgs = [read_image(layout.backgrounds[n]) for n in layout.rig.names]
     poses = truth.poses[:, 0].copy()
+    # Load the compiled kernels (numba's cache; compiled on a fresh clone's
+    # first run) outside the timings: once per process.
+    t0 = time.perf_counter()
+    tracker.synth.render(poses)
+    tracker.synth.render_whole(poses, 0, poses[:1])
+    warm = time.perf_counter() - t0
     t_total, t_analysis, evals = 0.0, 0.0, 0
     for t in range(1, n_frames + 1):
         images = [layout.sources[n].read(layout.sources[n].keys()[t]) for n in layout.rig.names]
@@ -78,7 +84,7 @@ def bench(recording: Path, n_frames: int, label: str) -> None:
     plain_frame = plain * budget + t_analysis / n_frames
     print(f"{label:>8} {1 / per_frame:9.2f} {evals / t_total:8.0f} "
           f"{t_analysis / n_frames * 1e3:12.0f} {1 / plain_frame:12.3f} "
-          f"{plain_frame / per_frame:7.1f}x")
+          f"{plain_frame / per_frame:7.1f}x   (kernels loaded in {warm:.1f} s)")
 
 
 def main(argv=None) -> int:

@@ -9,9 +9,8 @@ Two metrics:
 * ``"euclidean"`` (default): the exact Euclidean distance,
   ``cv2.distanceTransform(..., DIST_L2, DIST_MASK_PRECISE)``, rounded to
   the float32 nearest ``sqrt(k)`` for the integer squared distance ``k``
-  (:func:`exact_euclidean`): OpenCV's values vary in the last bit with the
-  memory alignment of the image, and scores built on them would vary with
-  it.
+  (:func:`exact_euclidean`): OpenCV's values varied in the last bit between
+  calls on equal images, and scores built on them varied with them.
 * ``"chamfer23"``: the 2-3 chamfer distance of the dissertation's two-pass
   algorithm (§3.4), local distances 2 (edge neighbour) and 3 (diagonal
   neighbour). It equals the shortest 8-connected path with those weights,
@@ -90,11 +89,13 @@ def exact_euclidean(src) -> np.ndarray:
     memory.
 
     ``cv2.distanceTransform`` with ``DIST_MASK_PRECISE`` is exact up to
-    float32 rounding, and which way a value rounds depends on the image's
-    memory alignment (its vectorized and scalar paths differ in the last
-    bit). The squared distance between pixels is an integer ``k``,
-    recovered by rounding (exact for distances under ~2,000 px); the
-    result is ``sqrt(k)`` rounded once to float32.
+    float32 rounding, but not always the same rounding: in the tracker two
+    calls on equal images (different arrays) differed in the last bit
+    (diagnostic run; the cause is inside OpenCV, presumably where its
+    vectorized code meets the arrays' memory alignment). The squared
+    distance between pixels is an integer ``k``, recovered by rounding
+    (exact for distances under ~2,000 px); the result is ``sqrt(k)``
+    rounded once to float32.
 
     Parameters
     ----------

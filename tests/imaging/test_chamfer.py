@@ -81,8 +81,8 @@ def test_euclidean_map_equals_brute_force(seed):
 
 def test_euclidean_map_is_the_rounded_square_root_wherever_it_lies():
     """sqrt of the integer squared distance, rounded once to float32 (what
-    float32 brute force gives), and the same for an image at any memory
-    offset (OpenCV's own values differ from it in the last bit)."""
+    float32 brute force gives, which OpenCV's own values are not always),
+    and the same for an image at any memory offset."""
     from hiatrack.imaging.distance import exact_euclidean
 
     rng = np.random.default_rng(7)
