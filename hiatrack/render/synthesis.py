@@ -1408,6 +1408,18 @@ class Synthesizer:
         dict of int to list of ChangedView
             Unit index to one ChangedView per camera.
         """
+        base, unit, moved, units, hyp = self._unit_request(base_poses, person, unit, hypotheses,
+                                                           (unit,) if units is None else units)
+        prep = self._prepare_base(base, person, moved)
+        kin = self._model(person).forward_kinematics(hyp)
+        per_camera = [self._changed_camera(ci, cam, pc, person, units, moved, kin)
+                      for ci, (cam, pc) in enumerate(zip(self._cams, prep))]
+        return {u: [views[i] for views in per_camera] for i, u in enumerate(units)}
+
+    def _unit_request(self, base_poses, person, unit, hypotheses, units):
+        """Checked arguments of :meth:`render_changed_units` and
+        :meth:`render_whole`: base poses (K, 22), the unit index, the parts
+        it moves, the unit indices of ``units`` and the hypotheses (N, 22)."""
         base = self._check_poses(base_poses)
         if not 0 <= person < len(base):
             raise HiatrackError(f"synthesis: person {person} out of range 0..{len(base) - 1}")
@@ -1431,18 +1443,12 @@ class Synthesizer:
             moved = UNIT_PARTS[unit]
         else:
             moved = tuple(range(N_PARTS))
-        if units is None:
-            units = (unit,)
         units = tuple(UNIT_NAMES.index(u) if isinstance(u, str) else int(u) for u in units)
         moved_units = {int(UNIT_INDEX_OF_PART[k]) for k in moved}
         if not units or any(u not in moved_units for u in units):
             raise HiatrackError(f"synthesis: contours of {units} asked for hypotheses of "
                                 f"{UNIT_NAMES[unit]}; only units that move can be drawn")
-        prep = self._prepare_base(base, person, moved)
-        kin = self._model(person).forward_kinematics(hyp)
-        per_camera = [self._changed_camera(ci, cam, pc, person, units, moved, kin)
-                      for ci, (cam, pc) in enumerate(zip(self._cams, prep))]
-        return {u: [views[i] for views in per_camera] for i, u in enumerate(units)}
+        return base, unit, moved, units, hyp
 
     def render_whole(self, base_poses, person: int, hypotheses, units=None, *,
                      unit=0) -> dict:
@@ -1475,33 +1481,15 @@ class Synthesizer:
         dict of int to list of ChangedView
             Unit index to one ChangedView per camera.
         """
-        unit = UNIT_NAMES.index(unit) if isinstance(unit, str) else int(unit)
         if units is None:
-            units = tuple(range(N_UNITS)) if unit == 0 else (unit,)
-        units = tuple(UNIT_NAMES.index(u) if isinstance(u, str) else int(u) for u in units)
-        base = self._check_poses(base_poses)
+            whole = unit == 0 or unit == UNIT_NAMES[0]
+            units = tuple(range(N_UNITS)) if whole else (unit,)
         kern = compiled_kernels()
+        if kern is None or len(self._check_poses(base_poses)) * N_PARTS > 63:
+            return self.render_changed_units(base_poses, person, unit, hypotheses, units=units)
+        base, unit, moved, units, hyp = self._unit_request(base_poses, person, unit, hypotheses,
+                                                           units)
         K = len(base)
-        if kern is None or K * N_PARTS > 63:
-            return self.render_changed_units(base, person, unit, hypotheses, units=units)
-        if not 0 <= person < K:
-            raise HiatrackError(f"synthesis: person {person} out of range 0..{K - 1}")
-        if not 0 <= unit < N_UNITS:
-            raise HiatrackError(f"synthesis: unit {unit} out of range 0..{N_UNITS - 1}")
-        moved = tuple(range(N_PARTS)) if unit == 0 else UNIT_PARTS[unit]
-        moved_units = {int(UNIT_INDEX_OF_PART[k]) for k in moved}
-        if not units or any(u not in moved_units for u in units):
-            raise HiatrackError(f"synthesis: contours of {units} asked for hypotheses of "
-                                f"{UNIT_NAMES[unit]}; only units that move can be drawn")
-        hyp = np.asarray(hypotheses, dtype=np.float64)
-        if hyp.ndim != 2 or hyp.shape[1] != N_POSE or not np.all(np.isfinite(hyp)):
-            raise HiatrackError(f"synthesis: hypotheses must be (N, {N_POSE}) finite numbers")
-        if unit != 0:
-            fixed = np.ones(N_POSE, bool)
-            fixed[_UNIT_POSE_INDEX[UNIT_NAMES[unit]]] = False
-            if np.any(hyp[:, fixed] != base[person, fixed]):
-                raise HiatrackError(f"synthesis: hypotheses for {UNIT_NAMES[unit]} change "
-                                    "parameters outside that unit")
         B, P = len(hyp), K * N_PARTS
         R, c = self._kinematics(base)
         kin = self._model(person).forward_kinematics(hyp)

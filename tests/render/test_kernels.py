@@ -96,6 +96,9 @@ def test_render_whole_checks_and_falls_back(model, synth, monkeypatch):
     monkeypatch.setattr(synthesis, "compiled_kernels", lambda: None)
     plain = synth.render_whole(pose[None], 0, hyp, unit="l_arm")
     assert_same(compiled, plain, len(hyp))
+    # Whole-person hypotheses: all five units by default, on either path.
+    whole = moved(pose, 0, rng, 2)
+    assert sorted(synth.render_whole(pose[None], 0, whole)) == [0, 1, 2, 3, 4]
 
 
 def test_revolution_outlines_equal_numpy(synth, monkeypatch):
