@@ -99,6 +99,17 @@ def _sign(x):
     return 0.0
 
 
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _untaper(p, d, r, t, Z, dZ):
+    """One lateral coordinate divided by its tapered radius ``r (1 + t Z)``,
+    and its derivative along the ray (``_Surface.eval``'s operations)."""
+    if t != 0.0:
+        f = 1.0 + t * Z
+        X = p / (r * f)
+        return X, (d / r - X * t * dZ) / f
+    return p / r, d / r
+
+
 @numba.njit(cache=True, error_model="numpy")
 def _eval(s, px, py, pz, dx, dy, dz):
     """``F`` (eq. 3.5–3.6) and ``dF/dz`` along ``d`` at ``p``:
@@ -107,20 +118,8 @@ def _eval(s, px, py, pz, dx, dy, dz):
     a, b, c = s[S_A], s[S_B], s[S_C]
     Z = pz / L
     dZ = dz / L
-    if t1 != 0.0:
-        fx = 1.0 + t1 * Z
-        X = px / (rx * fx)
-        dX = (dx / rx - X * t1 * dZ) / fx
-    else:
-        X = px / rx
-        dX = dx / rx
-    if t2 != 0.0:
-        fy = 1.0 + t2 * Z
-        Y = py / (ry * fy)
-        dY = (dy / ry - Y * t2 * dZ) / fy
-    else:
-        Y = py / ry
-        dY = dy / ry
+    X, dX = _untaper(px, dx, rx, t1, Z, dZ)
+    Y, dY = _untaper(py, dy, ry, t2, Z, dZ)
     if a == 2.0:
         G = X * X + Y * Y
         dG = 2.0 * (X * dX + Y * dY)
@@ -420,6 +419,30 @@ def whole_contours(poly, places, surfaces, group, want, W, H, xn, yn):
     return out, counts.reshape(C, B)
 
 
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _spow(x, e):
+    """``sign(x) |x|^e`` (``signed_power``)."""
+    return _sign(x) * abs(x) ** e
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _project(X, Y, Z, fx, fy, cx, cy, d, distorted):
+    """:meth:`_Cam.project <hiatrack.render.synthesis._Cam.project>` of one point."""
+    inv_z = 1.0 / Z
+    x = X * inv_z
+    y = Y * inv_z
+    if distorted:
+        r2 = x * x + y * y
+        r4 = r2 * r2
+        r6 = r4 * r2
+        radial = (1 + d[0] * r2 + d[1] * r4 + d[4] * r6) / (1 + d[5] * r2 + d[6] * r4 + d[7] * r6)
+        a1 = 2 * x * y
+        xd = x * radial + d[2] * a1 + d[3] * (r2 + 2 * x * x) + d[8] * r2 + d[9] * r4
+        yd = y * radial + d[2] * (r2 + 2 * y * y) + d[3] * a1 + d[10] * r2 + d[11] * r4
+        x, y = xd, yd
+    return fx * x + cx, fy * y + cy
+
+
 @numba.njit(cache=True, error_model="numpy")
 def _clip01_nan(v):
     """``np.clip(np.nan_to_num(v), 0, 1)``."""
@@ -513,48 +536,10 @@ def revolution_polygons(z, rho, drho, cheb, Rc, tc, Kp, Dp, distorted, near):
             if Z < near:
                 bad = True
                 Z = near
-            inv_z = 1.0 / Z
-            x = X * inv_z
-            y = Y * inv_z
-            if distorted:
-                r2 = x * x + y * y
-                r4 = r2 * r2
-                r6 = r4 * r2
-                radial = ((1 + d[0] * r2 + d[1] * r4 + d[4] * r6)
-                          / (1 + d[5] * r2 + d[6] * r4 + d[7] * r6))
-                a1 = 2 * x * y
-                xd = x * radial + d[2] * a1 + d[3] * (r2 + 2 * x * x) + d[8] * r2 + d[9] * r4
-                yd = y * radial + d[2] * (r2 + 2 * y * y) + d[3] * a1 + d[10] * r2 + d[11] * r4
-                x, y = xd, yd
-            out[b, k, 0] = fx * x + cx
-            out[b, k, 1] = fy * y + cy
+            out[b, k, 0], out[b, k, 1] = _project(X, Y, Z, fx, fy, cx, cy, d, distorted)
         if bad:
             out[b] = np.nan
     return out
-
-
-@numba.njit(cache=True, error_model="numpy", inline="always")
-def _spow(x, e):
-    """``sign(x) |x|^e`` (``signed_power``)."""
-    return _sign(x) * abs(x) ** e
-
-
-@numba.njit(cache=True, error_model="numpy", inline="always")
-def _project(X, Y, Z, fx, fy, cx, cy, d, distorted):
-    """:meth:`_Cam.project <hiatrack.render.synthesis._Cam.project>` of one point."""
-    inv_z = 1.0 / Z
-    x = X * inv_z
-    y = Y * inv_z
-    if distorted:
-        r2 = x * x + y * y
-        r4 = r2 * r2
-        r6 = r4 * r2
-        radial = (1 + d[0] * r2 + d[1] * r4 + d[4] * r6) / (1 + d[5] * r2 + d[6] * r4 + d[7] * r6)
-        a1 = 2 * x * y
-        xd = x * radial + d[2] * a1 + d[3] * (r2 + 2 * x * x) + d[8] * r2 + d[9] * r4
-        yd = y * radial + d[2] * (r2 + 2 * y * y) + d[3] * a1 + d[10] * r2 + d[11] * r4
-        x, y = xd, yd
-    return fx * x + cx, fy * y + cy
 
 
 @numba.njit(cache=True, error_model="numpy")
