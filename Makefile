@@ -88,6 +88,7 @@ experiments: $(STAMP)
 	$(PY) experiments/synthesis_on_recordings.py --out $(OUT)/synthesis
 	$(PY) experiments/image_analysis_on_recordings.py --debug-dir $(OUT)/image-analysis
 	$(PY) experiments/tracking_on_recordings.py --out $(OUT)/tracking
+	$(PY) experiments/tracking_on_recordings.py --prediction velocity --no-video --out $(OUT)/tracking-velocity
 	$(PY) experiments/tracking_robustness.py
 	$(PY) experiments/recognition_synthetic_streams.py
 	$(PY) experiments/recognition_two_elbow_rotation.py --out $(OUT)/recognition

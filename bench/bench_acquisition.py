@@ -4,7 +4,9 @@ The default adult in the acquisition stance, FRONT and SIDE label images
 ray-cast at each ``--sizes`` (default 320x240 and 640x480); printed per size:
 seconds for :func:`hiatrack.acquisition.fit.acquire` (measurements,
 triangulation, two shape searches over the 7 shapes, three joint-refinement
-renderings), the best of ``--repeat`` runs, and the shape-score evaluations.
+renderings, the region refinements and the three polishes where parts meet,
+about 400 cropped renderings), the best of ``--repeat`` runs, and the
+shape-score evaluations.
 Single process.
 
 Usage: python bench/bench_acquisition.py [--sizes 320x240,640x480] [--repeat 1]

@@ -20,7 +20,9 @@ acquisition.md``):
    frame and far-side limbs follow; the joint refinement by synthesis; the
    final shape search; then the pose's limb angles, root and torso tilt by
    the regions of every part in both views
-   (:mod:`hiatrack.acquisition.region`).
+   (:mod:`hiatrack.acquisition.region`); last, the shoulders, the hips and
+   the head, neck and torso's top by the labels where parts meet, rendered
+   (:mod:`hiatrack.acquisition.junction`).
 
 Conventions where two views cannot tell (documented in
 ``docs/acquisition.md``): ``a = 1`` (it only scales ``a1..a3``); ``e2``
@@ -52,6 +54,7 @@ from hiatrack.acquisition.geometry import (
     mirrored_plane,
     triangulate_part,
 )
+from hiatrack.acquisition.junction import neck_extent, polish_junction, polish_limb_roots
 from hiatrack.acquisition.measure import measure_view, reliable_contour
 from hiatrack.acquisition.region import (
     refine_body,
@@ -77,6 +80,13 @@ STRAIGHT_BELOW_DEG = 10.0
 #: How far (times its half-length) the torso's bottom may reach below the
 #: hip joints (it is hidden by the thighs but for its corners).
 TORSO_DROP = 0.12
+#: The polishes by synthesis where parts meet, in order (name, function).
+JUNCTION_STEPS = (
+    ("shoulders", lambda *a: polish_limb_roots(*a, limb="arm")),
+    ("hips", lambda *a: polish_limb_roots(*a, limb="leg")),
+    ("head-neck junction", polish_junction),
+)
+
 #: e1 of the neck (both its ends are hidden).
 NECK_E1 = 0.3
 
@@ -233,13 +243,15 @@ def measure_geometry(labels: dict, cameras: dict, frame=None, front=None) -> Geo
     return Geometry(front, side, measures, lines, joints)
 
 
-def progress_steps(refine_iterations: int = 3) -> int:
+def progress_steps(refine_iterations: int = 3, refine_junction: bool = True) -> int:
     """How many times :func:`acquire` calls ``progress``."""
-    return len(FIT_ORDER) * (2 if refine_iterations > 0 else 1)
+    return (len(FIT_ORDER) * (2 if refine_iterations > 0 else 1)
+            + (len(JUNCTION_STEPS) if refine_junction else 0))
 
 
 def acquire(labels: dict, cameras: dict, *, progress=None, search_levels: int = 5,
-            refine_iterations: int = 3, refine_pose: bool = True) -> Acquisition:
+            refine_iterations: int = 3, refine_pose: bool = True,
+            refine_junction: bool = True) -> Acquisition:
     """Fit a body model to two labelled, calibrated views (§3.3).
 
     Parameters
@@ -250,7 +262,9 @@ def acquire(labels: dict, cameras: dict, *, progress=None, search_levels: int = 
         The same keys.
     progress : callable, optional
         Called with ``"<shape> (first fit)"`` or ``"<shape> (final fit)"``
-        after each shape's search: :func:`progress_steps` calls in all.
+        after each shape's search and with the names of
+        :data:`JUNCTION_STEPS` after each polish: :func:`progress_steps`
+        calls in all.
     search_levels : int
         Levels of the pattern search (fewer: faster, coarser).
     refine_iterations : int
@@ -263,6 +277,11 @@ def acquire(labels: dict, cameras: dict, *, progress=None, search_levels: int = 
         Refine the limbs' angles of the returned pose by their labelled
         regions in both views (:func:`hiatrack.acquisition.region.
         refine_limbs`).
+    refine_junction : bool
+        Last, refine where parts meet by the labels there, rendered against
+        the given ones (:mod:`hiatrack.acquisition.junction`): the
+        shoulders and the arms' swings, the hips and the legs' swings, then
+        the head, the neck's radius and the torso's top.
 
     Returns
     -------
@@ -326,6 +345,14 @@ def acquire(labels: dict, cameras: dict, *, progress=None, search_levels: int = 
         pose, _ = refine_limbs(model, pose, limbs)
         pose, _ = refine_body(model, pose, _regions(labels, cam, names, PART_NAMES, geo.lines))
         pose, _ = refine_limbs(model, pose, limbs)
+    if refine_junction:
+        for what, polish in JUNCTION_STEPS:
+            polished = polish(model, pose, labels, cam)
+            model, pose = polished.model, polished.pose
+            if progress is not None:
+                progress(what)
+        fits = {k: dataclasses.replace(f, superquadric=model.shapes[k]) if k in model.shapes
+                else f for k, f in fits.items()}
     return Acquisition(model, pose, geo.front, geo.side, fits, joints, geo.lines, angle)
 
 
@@ -574,10 +601,8 @@ def _fit(labels, cam, geo, frame, joints, shapes_in, progress, search_levels, fi
 
     # -- neck: placement by convention, widths free.
     head_bottom = float((head_center - neck_joint) @ z_axis) - hv["a3"]
-    gap = max(head_bottom, 10.0)
-    n_lo, n_hi = -0.2 * gap, gap + 0.25 * gap
-    n_center = neck_joint + 0.5 * (n_lo + n_hi) * z_axis
-    n_a3 = 0.5 * (n_hi - n_lo)
+    n_up, n_a3 = neck_extent(head_bottom)
+    n_center = neck_joint + n_up * z_axis
     # One radius: the neck's cross-section is close to round, and both its
     # ends are hidden, so each view shows a strip a few pixels high whose
     # label noise does not average out; the two views together fix it.
