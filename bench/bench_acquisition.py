@@ -5,7 +5,7 @@ ray-cast at each ``--sizes`` (default 320x240 and 640x480); printed per size:
 seconds for :func:`hiatrack.acquisition.fit.acquire` (measurements,
 triangulation, two shape searches over the 7 shapes, three joint-refinement
 renderings, the region refinements and the three polishes where parts meet,
-about 400 cropped renderings), the best of ``--repeat`` runs, and the
+about 330 cropped renderings), the best of ``--repeat`` runs, and the
 shape-score evaluations.
 Single process.
 

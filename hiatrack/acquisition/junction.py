@@ -79,7 +79,7 @@ def neck_extent(gap: float) -> tuple[float, float]:
 class JunctionFit:
     """Result of a polish: the model and pose, the searched values, the
     cost before and after (fraction of the given pixels of the compared
-    parts that disagree, plus any symmetry cost) and the evaluations."""
+    parts that disagree, plus any symmetry cost) and the renderings."""
 
     model: object
     pose: np.ndarray
@@ -140,11 +140,16 @@ def polish_by_synthesis(model, pose, labels: dict, cameras: dict, *, parts, crop
         return JunctionFit(model, np.asarray(pose, dtype=np.float64), dict(start), 0.0, 0.0, 0)
     given = [g for _, g in crops]
 
+    seen = {}  # the pattern search comes back to states it has rendered
+
     def objective(values):
-        m, p = apply(model, pose, values)
-        views = Synthesizer(m, [c for c, _ in crops]).render(p)
-        cost = label_disagreement([v.labels for v in views], given, parts)
-        return cost + (penalty(m, p) if penalty is not None else 0.0)
+        key = tuple(sorted(values.items()))
+        if key not in seen:
+            m, p = apply(model, pose, values)
+            views = Synthesizer(m, [c for c, _ in crops]).render(p)
+            cost = label_disagreement([v.labels for v in views], given, parts)
+            seen[key] = cost + (penalty(m, p) if penalty is not None else 0.0)
+        return seen[key]
 
     lims = {k: (start[k] - 4 * s, start[k] + 4 * s) for k, s in steps.items()}
     lims.update(bounds or {})
@@ -152,7 +157,7 @@ def polish_by_synthesis(model, pose, labels: dict, cameras: dict, *, parts, crop
     res = coarse_to_fine(objective, [Param(k, start[k], *lims[k], s) for k, s in steps.items()],
                          levels=levels)
     m, p = apply(model, pose, res.values)
-    return JunctionFit(m, p, dict(res.values), before, res.score, res.evaluations + 1)
+    return JunctionFit(m, p, dict(res.values), before, res.score, len(seen))
 
 
 def junction_model(model, pose, values: dict):

@@ -1,28 +1,12 @@
-"""The head–neck–torso junction by synthesis (hiatrack.acquisition.junction):
-the crop, the cost against brute force, the model change keeping what it
-must keep, and the polish recovering a head, neck and torso top that were
-moved off the truth."""
+"""Where parts meet, by synthesis (hiatrack.acquisition.junction): the
+crop, the cost against brute force, the model changes keeping what they
+must keep, and each polish (head–neck–torso, shoulders, hips) recovering
+a truth that was moved off."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
-
-SIZE = (320, 240)
-
-
-@pytest.fixture(scope="module")
-def scene():
-    """The default adult in the acquisition stance: FRONT and SIDE ray-cast
-    labels at 320 x 240."""
-    from hiatrack.body import default_model
-    from hiatrack.synth.acquisition import acquisition_pose, acquisition_rig, label_views
-
-    model = default_model()
-    pose = acquisition_pose(model)
-    rig = acquisition_rig(model, pose, SIZE)
-    cams = {c.name: c for c in rig}
-    return model, pose, cams, label_views(model, pose, rig.cameras)
 
 
 def _start(model):

@@ -9,21 +9,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-SIZE = (320, 240)
-
-
-@pytest.fixture(scope="module")
-def scene():
-    """The default adult in the acquisition stance: FRONT and SIDE ray-cast
-    labels at 320 x 240."""
-    from hiatrack.body import default_model
-    from hiatrack.synth.acquisition import acquisition_pose, acquisition_rig, label_views
-
-    model = default_model()
-    pose = acquisition_pose(model)
-    rig = acquisition_rig(model, pose, SIZE)
-    cams = {c.name: c for c in rig}
-    return model, pose, cams, label_views(model, pose, rig.cameras)
+from tests.acquisition.conftest import SIZE
 
 
 def _regions(cams, labels, parts):
