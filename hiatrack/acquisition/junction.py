@@ -54,10 +54,6 @@ CROP_MARGIN_PX = 12
 SYMMETRY_WEIGHT = 0.01
 SYMMETRY_MM = 5.0
 
-#: A limb counts as seen in a view where its upper part has at least this
-#: fraction of the largest labelled area of that part over the views.
-SEEN_FRACTION = 0.25
-
 #: The limb pairs of :func:`polish_limb_roots`: skeleton offset, upper and
 #: lower part, middle and end joint.
 LIMB_PAIRS = {"arm": ("shoulder", "upper_arm", "lower_arm", "elbow", "wrist"),
@@ -239,7 +235,7 @@ def polish_limb_roots(model, pose, labels: dict, cameras: dict, limb: str = "arm
     limbs' swings by the labels of the torso and the four limb parts around
     the limbs in every view (module docstring; :func:`limb_root_model`
     gives the values' meaning). First steps ``step_mm`` and ``step_deg``."""
-    from hiatrack.acquisition.region import limb_swing
+    from hiatrack.acquisition.region import SEEN_FRACTION, limb_swing
 
     joint, upper, lower, middle, end = LIMB_PAIRS[limb]
     limbs = tuple(f"{s}_{p}" for p in (upper, lower) for s in "lr")
@@ -255,7 +251,7 @@ def polish_limb_roots(model, pose, labels: dict, cameras: dict, limb: str = "arm
         key = PART_NAMES.index(f"{side}_{upper}") + 1
         areas = {name: int((lab == key).sum()) for name, lab in labels.items()}
         seen = [name for name, a in areas.items() if a >= SEEN_FRACTION * max(areas.values())]
-        if len(seen) == 1 and max(areas.values()) > 0:
+        if len(seen) == 1:
             axis = np.asarray(cameras[seen[0]].R, dtype=np.float64)[2]
             other = "r" if side == "l" else "l"
             pairs = [(JOINT_NAMES.index(f"{side}_{j}"), JOINT_NAMES.index(f"{other}_{j}"))
