@@ -17,11 +17,17 @@ Two terms per camera:
   that box is farther than θ from every model point and is rejected
   outright by the outlier rule, so the box map gives exactly the term of a
   full-image map. The points are rejected without being looked at.
+  With numba, one compiled call does the batch instead
+  (:func:`compiled_scoring`): for each scene point in a hypothesis' θ box,
+  the smallest integer squared distance to its contour pixels, rounded to
+  the float32 square root as the maps are: the same distances, so the same
+  scores to the bit.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import numpy as np
@@ -36,6 +42,18 @@ METHODS = ("auto", "pairs", "box")
 #: model point) pairs per hypothesis, box distance maps beyond (measured by
 #: ``bench/bench_chamfer.py``).
 _AUTO_PAIRS = 15_000
+
+
+@functools.cache
+def compiled_scoring():
+    """The numba scoring kernel (:mod:`hiatrack.imaging._kernels`), or None
+    when numba cannot be imported (the numpy paths then run). Imported on
+    first use, so that ``hiatrack --help`` never loads numba."""
+    try:
+        from hiatrack.imaging import _kernels
+    except (ImportError, OSError):      # not installed, or its LLVM library fails to load
+        return None
+    return _kernels
 
 
 class SceneEdges:
@@ -125,7 +143,9 @@ def score_changed(views, scene: SceneEdges, person: int, unit: int,
         map per hypothesis inside its box; "pairs", brute force over all
         (scene point, model point) pairs, vectorized over the hypotheses
         (faster for the few hundred pixels of a unit at these image sizes);
-        "auto" picks by the number of pairs.
+        "auto" takes the compiled kernel (:func:`compiled_scoring`: brute
+        force per scene point in the hypothesis' θ box, in one call for the
+        batch) when numba loads, else picks by the number of pairs.
     """
     if aggregate not in AGGREGATES:
         raise HiatrackError(f"score: unknown aggregate {aggregate!r}; known: "
@@ -185,8 +205,15 @@ def camera_terms(model_points, offsets, scene_points, scene_map,
     n_scene = len(scene_points)
     if n_scene == 0:
         return model_term, np.zeros(n_hyp)
-    if method == "pairs" or (method == "auto" and n_scene * len(model_points) <= _AUTO_PAIRS
-                             * max(n_hyp, 1)):
+    kernels = compiled_scoring() if method == "auto" else None
+    if kernels is not None:
+        dd_scene = np.full((n_hyp, n_scene), np.inf)
+        kernels.scene_distances(
+            model_points[:, 0].astype(np.int64), model_points[:, 1].astype(np.int64), offsets,
+            scene_points[:, 0].astype(np.int64), scene_points[:, 1].astype(np.int64),
+            np.inf if config.threshold is None else float(config.threshold), dd_scene)
+    elif method == "pairs" or (method == "auto" and n_scene * len(model_points) <= _AUTO_PAIRS
+                               * max(n_hyp, 1)):
         dd_scene = _scene_distances_pairs(model_points, offsets, scene_points, config.threshold)
     else:
         dd_scene = _scene_distances(model_points, offsets, scene_points, (h, w),

@@ -48,7 +48,7 @@ def scene_and_views():
     return scene, views, unit
 
 
-@pytest.mark.parametrize("method", ["pairs", "box"])
+@pytest.mark.parametrize("method", ["auto", "pairs", "box"])
 @pytest.mark.parametrize("theta", [None, 8.0, 20.0])
 def test_fast_path_equals_full_image_undirected_chamfer(scene_and_views, theta, method):
     scene, views, unit = scene_and_views
@@ -62,6 +62,37 @@ def test_fast_path_equals_full_image_undirected_chamfer(scene_and_views, theta, 
     np.testing.assert_allclose(scores.total, scores.per_camera.sum(axis=0))
     mean = score_changed(views, scene, 0, unit, cfg, aggregate="mean")
     np.testing.assert_allclose(mean.total, scores.total / len(views))
+
+
+@pytest.mark.parametrize("theta", [None, 3.0, 8.0, 7.5])
+def test_compiled_scene_term_bit_identical(theta):
+    """The compiled DD̄(S, M) (``method="auto"`` with numba) gives the numpy
+    paths' terms to the bit: hypotheses near and far from the scene, one
+    without contour pixels."""
+    from hiatrack.imaging.distance import distance_map
+    from hiatrack.imaging.score import compiled_scoring
+
+    if compiled_scoring() is None:
+        pytest.skip("numba not available")
+    rng = np.random.default_rng(4)
+    t = np.linspace(0, 2 * np.pi, 90, endpoint=False)
+    ring = np.stack([40 + 12 * np.cos(t), 30 + 20 * np.sin(t)], 1)
+    pts, offsets = [], [0]
+    for k in range(9):
+        p = np.unique(np.rint(ring + rng.normal(0, 2, 2) + (30 * (k == 4), 0)).astype(np.int32),
+                      axis=0) if k != 6 else np.zeros((0, 2), np.int32)
+        pts.append(p)
+        offsets.append(offsets[-1] + len(p))
+    model, offsets = np.concatenate(pts), np.array(offsets)
+    scene = np.concatenate([np.rint(ring + rng.normal(0, 1, ring.shape)),
+                            rng.integers(0, [80, 60], (25, 2))]).astype(np.int32)
+    scene_map = distance_map(scene, (60, 80))
+    cfg = ChamferConfig(theta)
+    got = camera_terms(model, offsets, scene, scene_map, cfg, method="auto")
+    for method in ("pairs", "box"):
+        want = camera_terms(model, offsets, scene, scene_map, cfg, method=method)
+        np.testing.assert_array_equal(got[0], want[0])
+        np.testing.assert_array_equal(got[1], want[1])
 
 
 def test_true_pose_scores_best(scene_and_views):

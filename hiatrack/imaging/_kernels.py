@@ -1,0 +1,56 @@
+"""Compiled (numba) scoring kernel: ``DD̄(S, M)``'s distances for a batch
+of hypotheses (:func:`hiatrack.imaging.score.camera_terms`).
+
+This module imports numba at its top: import it only through
+:func:`hiatrack.imaging.score.compiled_scoring`, which returns None when
+numba cannot be imported (the numpy paths then run instead).
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+
+@numba.njit(cache=True)
+def scene_distances(mx, my, offsets, sx, sy, threshold, out):
+    """Fill ``out`` (N, S) with the distance of every scene point to each
+    hypothesis' contour points, ``inf`` beyond ``threshold`` (``inf``: no
+    limit) or where a hypothesis has no points: the float32 square root of
+    the smallest integer squared distance, exactly what
+    :func:`~hiatrack.imaging.distance.exact_euclidean` gives (scene points
+    outside the contour's bounding box grown by ``threshold`` are not
+    looked at).
+
+    ``mx, my`` (P,) int64: contour pixels, hypothesis after hypothesis
+    (``offsets`` (N + 1,)); ``sx, sy`` (S,) int64: scene pixels; ``out``
+    is filled with inf beforehand."""
+    n_hyp = offsets.size - 1
+    for h in range(n_hyp):
+        a, b = offsets[h], offsets[h + 1]
+        if b <= a:
+            continue
+        x0 = x1 = mx[a]
+        y0 = y1 = my[a]
+        for i in range(a + 1, b):
+            x0 = min(x0, mx[i])
+            x1 = max(x1, mx[i])
+            y0 = min(y0, my[i])
+            y1 = max(y1, my[i])
+        for s in range(sx.size):
+            px, py = sx[s], sy[s]
+            if px < x0 - threshold or px > x1 + threshold or py < y0 - threshold \
+                    or py > y1 + threshold:
+                continue
+            best = np.int64(1) << 62
+            for i in range(a, b):
+                dx = px - mx[i]
+                dy = py - my[i]
+                d2 = dx * dx + dy * dy
+                if d2 < best:
+                    best = d2
+                    if best == 0:
+                        break
+            d = np.sqrt(np.float32(best))
+            if d <= threshold:
+                out[h, s] = d
