@@ -19,9 +19,9 @@ numba cannot be imported (the numpy path then runs instead), so that
   - rasterization: the pixel-centre rule of
     :func:`~hiatrack.render.synthesis.polygon_spans` (the same operations,
     so the same spans);
-  - depth only where it matters: at pixels covered by two parts or more,
-    and at pixels whose 4-neighbourhood holds two units (or people), every
-    covering part's front surface is found by the safeguarded Newton
+  - depth only where it matters: at pixels whose parts, with those of
+    their 4-neighbours, belong to two units (or people), every covering
+    part's front surface is found by the safeguarded Newton
     method of :meth:`_Surface.front <hiatrack.render.synthesis._Surface.front>`
     (same steps, same stopping rule) and the nearest shows;
   - contours: a pixel showing unit ``U`` is a contour pixel of ``U`` when a
@@ -266,7 +266,6 @@ def _one_view(poly, places, surfaces, group, same, want, W, H, xn, yn, rows, box
         return 0
     # Window: image rows Y0-1..Y1+1, columns X0-1..X1+1.
     Rw, Cw = Y1 - Y0 + 3, X1 - X0 + 3
-    cnt = np.zeros((Rw, Cw), np.uint8)
     pmask = np.zeros((Rw, Cw), np.int64)
     lab = np.full((Rw, Cw), -1, np.int8)
     # Depths are set (and read) only where two groups meet.
@@ -288,19 +287,21 @@ def _one_view(poly, places, surfaces, group, same, want, W, H, xn, yn, rows, box
             r = y_lo + i - Y0 + 1
             for x in range(int(cl), int(cr) + 1):
                 cc = x - X0 + 1
-                cnt[r, cc] += 1
                 pmask[r, cc] |= pb
                 lab[r, cc] = p
-    # Depth where two parts cover a pixel, or two groups meet around it.
+    # Depth only where two groups meet: among the parts covering a pixel or
+    # its 4-neighbours. Where all of them belong to one group (one unit of
+    # one person: the elbow, the neck inside head and torso) the pixel shows
+    # that group whichever part is in front, and no neighbour of another
+    # group compares depths with it.
     for r in range(1, Rw - 1):
         for cc in range(1, Cw - 1):
-            n = cnt[r, cc]
-            if n == 0:
+            if pmask[r, cc] == 0:
                 continue
-            if n == 1:
-                bits = pmask[r - 1, cc] | pmask[r + 1, cc] | pmask[r, cc - 1] | pmask[r, cc + 1]
-                if (bits & ~same[lab[r, cc]]) == 0:
-                    continue
+            bits = (pmask[r, cc] | pmask[r - 1, cc] | pmask[r + 1, cc] | pmask[r, cc - 1]
+                    | pmask[r, cc + 1])
+            if (bits & ~same[lab[r, cc]]) == 0:
+                continue
             f = (r + Y0 - 1) * W + (cc + X0 - 1)
             bits = pmask[r, cc]
             best, best_p = np.inf, lab[r, cc]
