@@ -27,7 +27,6 @@ Two terms per camera:
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 
 import numpy as np
@@ -44,16 +43,13 @@ METHODS = ("auto", "pairs", "box")
 _AUTO_PAIRS = 15_000
 
 
-@functools.cache
 def compiled_scoring():
     """The numba scoring kernel (:mod:`hiatrack.imaging._kernels`), or None
-    when numba cannot be imported (the numpy paths then run). Imported on
-    first use, so that ``hiatrack --help`` never loads numba."""
-    try:
-        from hiatrack.imaging import _kernels
-    except (ImportError, OSError):      # not installed, or its LLVM library fails to load
-        return None
-    return _kernels
+    when numba cannot be imported (the numpy paths then run;
+    :func:`hiatrack.compiled.load_kernels`, on first use)."""
+    from hiatrack.compiled import load_kernels
+
+    return load_kernels("hiatrack.imaging._kernels")
 
 
 class SceneEdges:

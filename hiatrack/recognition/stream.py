@@ -62,7 +62,6 @@ whose every path would use a lost frame have ``D(t) = NaN`` and start -1.
 from __future__ import annotations
 
 import dataclasses
-import functools
 from collections.abc import Callable
 
 import numpy as np
@@ -85,19 +84,13 @@ ENGINES = ("fast", "plain", "windows", "incremental", "numba")
 _KERNEL_CHUNK = 16384
 
 
-@functools.cache
 def compiled_kernels():
     """The numba kernels (:mod:`hiatrack.recognition._kernels`), or None when
-    numba cannot be imported: the numpy engines then do the work.
+    numba cannot be imported: the numpy engines then do the work
+    (:func:`hiatrack.compiled.load_kernels`, on first use)."""
+    from hiatrack.compiled import load_kernels
 
-    Imported here, on first use, so that importing the package (and
-    ``hiatrack --help``) never loads numba.
-    """
-    try:
-        from hiatrack.recognition import _kernels
-    except (ImportError, OSError):      # not installed, or its LLVM library fails to load
-        return None
-    return _kernels
+    return load_kernels("hiatrack.recognition._kernels")
 
 
 @dataclasses.dataclass(frozen=True)

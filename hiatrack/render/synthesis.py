@@ -74,7 +74,6 @@ the top-left pixel, x right, y down).
 from __future__ import annotations
 
 import dataclasses
-import functools
 
 import numpy as np
 
@@ -90,16 +89,13 @@ from hiatrack.camera import distort
 from hiatrack.errors import HiatrackError
 
 
-@functools.cache
 def compiled_kernels():
     """The numba kernels (:mod:`hiatrack.render._kernels`), or None when
-    numba cannot be imported (the numpy path then does the work). Imported
-    on first use, so that ``hiatrack --help`` never loads numba."""
-    try:
-        from hiatrack.render import _kernels
-    except (ImportError, OSError):      # not installed, or its LLVM library fails to load
-        return None
-    return _kernels
+    numba cannot be imported (the numpy path then does the work;
+    :func:`hiatrack.compiled.load_kernels`, on first use)."""
+    from hiatrack.compiled import load_kernels
+
+    return load_kernels("hiatrack.render._kernels")
 
 N_UNITS = len(UNIT_NAMES)
 #: Parts of each unit, ``UNIT_PARTS[u]`` (indices into PART_NAMES).
