@@ -91,7 +91,7 @@ def test_ground_truth_track(recording):
 def test_images_show_the_exact_silhouettes(recording):
     """The pixels that differ from the background are the ray-cast
     silhouette of the true pose; elsewhere the frame is the background plus
-    the sensor noise of the spec (2 grey levels)."""
+    the sensor noise of the settings (2 grey levels)."""
     import cv2
 
     rig = read_calibration(recording / "ground_truth" / "render_calibration.toml")
@@ -108,7 +108,10 @@ def test_images_show_the_exact_silhouettes(recording):
             diffs.append((image.astype(float) - background)[far])
     diffs = np.concatenate(diffs)
     assert abs(diffs.mean()) < 0.1
-    assert 1.8 < diffs.std() < 2.2
+    # round(x + n) - round(x): the noise plus two roundings (variance 1/12
+    # each); over ~200,000 pixels the sample std is within ~0.003 of it.
+    sigma = SMALL.noise
+    assert abs(diffs.std() - np.sqrt(sigma**2 + 2 / 12)) < 0.02, diffs.std()
 
 
 def test_same_seed_same_bytes(recording, tmp_path, monkeypatch):
