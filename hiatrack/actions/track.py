@@ -95,6 +95,29 @@ def _read_frame(layout, t, skip_bad):
     return images
 
 
+def _recent_overlaps(tracker, layout, backgrounds, done, window: int, skip_bad) -> list:
+    """Per person, the silhouette overlaps of its last ``window`` frames
+    not lost in the track ``done``, recomputed from the recording (the track
+    file does not keep them) for the lost test of a resumed run."""
+    from hiatrack.imaging.foreground import subtract_background
+    from hiatrack.tracking.tracker import LOST
+
+    n_people = done.n_humans
+    out = [[] for _ in range(n_people)]
+    rows = [i for i in range(len(done.frames)) if np.any(done.status[:, i] != LOST)]
+    for i in rows[-window:]:
+        images = _read_frame(layout, int(done.frames[i]), skip_bad)
+        if images is None:
+            continue
+        masks = [subtract_background(img, bg, tracker.config.analysis.foreground).mask
+                 for img, bg in zip(images, backgrounds)]
+        overlap = tracker.overlaps(done.poses[:, i], masks)
+        for k in range(n_people):
+            if done.status[k, i] != LOST:
+                out[k].append(overlap[k])
+    return out
+
+
 def overlay_mosaic(images, names, synth, poses) -> np.ndarray:
     """The n-view mosaic with the model contours in white (Figures 3.17,
     3.18; the displayed contours include the boundaries between parts)."""
@@ -201,6 +224,7 @@ def run_track(recording, model_path, out, *, calibration=None, config=None, n_pe
         raise HiatrackError(f"{recording}: frames {start}:{stop} outside 0:{layout.n_frames}")
     history = [[] for _ in range(n_people)]
     scores = [[] for _ in range(n_people)]
+    overlaps = [[] for _ in range(n_people)]  # silhouette overlaps (lost test)
     if resume and out.exists():
         done = read_track(out)
         if done.n_humans != n_people:
@@ -220,6 +244,9 @@ def run_track(recording, model_path, out, *, calibration=None, config=None, n_pe
         log.warning(backgrounds.message())
     bgs = [backgrounds.images[n] for n in layout.rig.names]
     tracker = Tracker(model, layout.rig.cameras, config, n_people=n_people)
+    if resume and history[0]:
+        overlaps = _recent_overlaps(tracker, layout, bgs, done, config.lost.window,
+                                    skip_bad_frames)
     out.parent.mkdir(parents=True, exist_ok=True)
     from hiatrack.io.toml import dumps_toml
 
@@ -278,7 +305,7 @@ def run_track(recording, model_path, out, *, calibration=None, config=None, n_pe
                                                 f"({how}); give --init-pose")
                         predicted = pose[None]
                         boot_eval[0] = n
-                est = tracker.step(images, bgs, predicted, scores)
+                est = tracker.step(images, bgs, predicted, scores, recent_overlaps=overlaps)
                 poses, est_scores, status = est.poses, est.scores, est.status.copy()
                 n_eval = est.evaluations + boot_eval
                 if first:
@@ -300,6 +327,7 @@ def run_track(recording, model_path, out, *, calibration=None, config=None, n_pe
                     history[k].append(poses[k])
                 if status[k] != LOST:
                     scores[k].append(est_scores[k])
+                    overlaps[k].append(est.overlaps[k])
                 status_counts[("tracked", "initialized", "lost")[int(status[k])]] += 1
             all_scores.extend(s for s in est_scores if np.isfinite(s))
             evaluations += int(n_eval.sum())

@@ -40,6 +40,8 @@ TOML layout (every key optional; unknown keys are rejected)::
     [lost]
     score_px = 6.0
     ratio = 2.5
+    overlap = 0.75
+    overlap_ratio = 0.9
 """
 
 from __future__ import annotations
@@ -213,24 +215,39 @@ class LostConfig:
 
     A person's frame is lost when its final score (mean undirected chamfer
     distance per unit and camera, px) exceeds ``score_px``, or exceeds
-    ``ratio`` times the median score of the last ``window`` tracked frames.
+    ``ratio`` times the median score of the last ``window`` tracked frames;
+    or when its silhouette overlap (the intersection over union of its
+    synthesized silhouette with its share of the foreground, averaged over
+    the cameras, :func:`~hiatrack.tracking.evaluate.silhouette_overlap`)
+    falls under ``overlap``, or under ``overlap_ratio`` times the median
+    overlap of the last ``window`` tracked frames. The chamfer score rises
+    only slowly while a fit drifts off the body (its edges are re-assigned
+    to the drifting pose); the silhouette shows it.
 
     Attributes
     ----------
     score_px : float
     ratio : float
+    overlap : float
+        0 turns the absolute overlap test off.
+    overlap_ratio : float
+        0 turns the relative overlap test off.
     window : int
     enabled : bool
     """
 
     score_px: float = 6.0
     ratio: float = 2.5
+    overlap: float = 0.75
+    overlap_ratio: float = 0.9
     window: int = 10
     enabled: bool = True
 
     def __post_init__(self):
         if not self.score_px > 0 or not self.ratio > 1:
             raise HiatrackError("lost: score_px must be > 0 and ratio > 1")
+        if not (0 <= self.overlap < 1 and 0 <= self.overlap_ratio < 1):
+            raise HiatrackError("lost: overlap and overlap_ratio must be in [0, 1)")
         if not (isinstance(self.window, int) and self.window >= 1):
             raise HiatrackError("lost: window must be an integer >= 1")
 

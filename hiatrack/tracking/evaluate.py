@@ -242,3 +242,49 @@ def final_scores(synth, scene, poses, chamfer) -> np.ndarray:
         per_unit = unit_scores(synth, scene, poses, k, poses[k][None], units, chamfer)[0]
         out[k] = per_unit.sum() / (N_UNITS * scene.n_cameras)
     return out
+
+
+def silhouette_overlap(views, masks, n_people: int) -> np.ndarray:
+    """(K,) how well each person's synthesized silhouette covers the
+    foreground: the intersection over union of the two, averaged over the
+    cameras.
+
+    With several people, person *i*'s share of the foreground is the
+    foreground under its own silhouette plus the foreground that nobody's
+    silhouette covers and that lies nearer to *i*'s silhouette than to
+    anybody else's; the foreground under the others' silhouettes is theirs.
+    With one person this is the plain intersection over union.
+
+    Parameters
+    ----------
+    views : sequence of SynthView
+        Everybody synthesized together, one view per camera.
+    masks : sequence of (H, W) bool
+        The foreground of each camera.
+    n_people : int
+
+    Returns
+    -------
+    (K,) float64 in [0, 1]; 0 for a person seen by no camera.
+    """
+    import cv2
+
+    sums = np.zeros(n_people)
+    seen = np.zeros(n_people)
+    for view, mask in zip(views, masks):
+        mask = np.asarray(mask, bool)
+        person = np.where(view.labels > 0, (view.labels.astype(np.int64) - 1) // 11, -1)
+        unexplained = mask & (person < 0)
+        if n_people > 1:
+            dist = np.stack([cv2.distanceTransform((person != k).astype(np.uint8), cv2.DIST_L2, 3)
+                             for k in range(n_people)])
+            nearest = np.argmin(dist, axis=0)
+        for k in range(n_people):
+            own = person == k
+            area = int(own.sum())
+            if not area:
+                continue
+            free = unexplained if n_people == 1 else unexplained & (nearest == k)
+            sums[k] += (own & mask).sum() / (area + free.sum())
+            seen[k] += 1
+    return np.divide(sums, seen, out=np.zeros(n_people), where=seen > 0)

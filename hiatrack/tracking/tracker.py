@@ -12,8 +12,9 @@ Per frame:
    occlusion between people is modelled), the stages of the search-space
    decomposition in order (eq. 3.12–3.14), each a best-first search
    (eq. 3.11) over its parameters scored on its units' edges;
-4. the lost-track test: a person whose final score is too high (absolute,
-   or against its recent scores) is bootstrapped again
+4. the lost-track test: a person whose final score is too high, or whose
+   silhouette covers too little of the foreground (absolute, or against its
+   recent frames), is bootstrapped again
    (:mod:`~hiatrack.tracking.bootstrap`) and searched from there; the better
    of the two fits is kept, with status 1 (re-initialized) or 2 (lost).
 """
@@ -36,6 +37,9 @@ TRACKED, INITIALIZED, LOST = 0, 1, 2
 #: Turns (degrees of torso twist) of :meth:`Tracker.bootstrap_people`'s
 #: facing check.
 PEOPLE_FACING_TURNS = (90.0, 180.0, 270.0)
+#: A re-bootstrap keeps the facing candidates within this many degrees of
+#: the lost fit's facing (:meth:`Tracker.bootstrap`).
+REBOOT_FACING_DEG = 90.0
 #: The fine refinement of :meth:`Tracker.facing_check`: coarse-to-fine
 #: passes and the budgets' factor.
 FINE_PASSES, FINE_BUDGET = 4, 2.0
@@ -58,6 +62,9 @@ class FrameEstimate:
     analyses : tuple of ViewAnalysis
         The image analysis of every camera (guided by the prediction).
     predicted_views : tuple of SynthView
+    overlaps : (K,) float64 or None
+        Silhouette overlap of every person's pose with the foreground
+        (:func:`~hiatrack.tracking.evaluate.silhouette_overlap`).
     """
 
     poses: np.ndarray
@@ -67,6 +74,7 @@ class FrameEstimate:
     predicted: np.ndarray
     analyses: tuple
     predicted_views: tuple
+    overlaps: np.ndarray | None = None
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -200,7 +208,8 @@ class Tracker:
         return poses[person], evaluations
 
     def bootstrap(self, images, backgrounds, poses, person: int = 0, *, rng=None,
-                  foreground=None, plain=None, starts: int = 2, rounds: int = 3):
+                  foreground=None, plain=None, starts: int = 2, rounds: int = 3,
+                  facing=None):
         """Bootstrap one person from the images (§3.4 "Initialization"), then
         refine by the decomposed search.
 
@@ -224,6 +233,12 @@ class Tracker:
         rounds : int, keyword-only
             Searches per start at most, repeated while the score improves
             by more than 1 %.
+        facing : (22,) float, optional, keyword-only
+            A pose whose facing the result should keep: facing candidates
+            turned more than :data:`REBOOT_FACING_DEG` from it are left out
+            (unless that leaves none). A re-bootstrap passes the lost fit:
+            one frame's edges hardly tell front from back, and a fit that
+            drifted off the body still faces about the right way.
 
         Returns
         -------
@@ -266,12 +281,16 @@ class Tracker:
                                 scene_for=scene_for)
         if boot.pose is None:
             return None, boot.evaluations, boot.status
+        candidates = boot.candidates
+        if facing is not None:
+            candidates = [c for c in candidates
+                          if facing_angle_deg(c, facing) <= REBOOT_FACING_DEG] or candidates
         # Front and back (and quarter turns) fit the edges about equally well
         # with the limbs on a coarse grid; the full search tells them apart.
         # Refine the best ``starts`` candidates by whole-body score and the
         # best limb fit by the decomposed search, keep the best result.
         ranked = []
-        for i, cand in enumerate(boot.candidates):  # best limb fit first
+        for i, cand in enumerate(candidates):  # best limb fit first
             trial = rough.copy()
             trial[person] = cand
             ranked.append((self._score(plain, trial)[person], i, trial))
@@ -533,7 +552,7 @@ class Tracker:
                                  window=self.config.prediction_window) for h in histories])
 
     def step(self, images, backgrounds, predicted, recent_scores=None, *,
-             check_lost: bool = True) -> FrameEstimate:
+             recent_overlaps=None, check_lost: bool = True) -> FrameEstimate:
         """Track one frame from a prediction.
 
         Parameters
@@ -542,6 +561,9 @@ class Tracker:
         predicted : (K, 22) float
         recent_scores : sequence of (n,) float per person, optional
             Scores of the person's recent tracked frames (lost test).
+        recent_overlaps : sequence of (n,) float per person, optional, keyword-only
+            Silhouette overlaps of the person's recent tracked frames (lost
+            test).
         check_lost : bool, keyword-only
             Run the lost test (and re-bootstrap a lost person).
         """
@@ -558,16 +580,24 @@ class Tracker:
         if self.config.search.reassign:
             _, scene = self.reanalyze(analyses, poses)
         scores = final_scores(self.synth, scene, poses, self.config.chamfer)
+        masks = [a.foreground.mask for a in analyses]
+        overlaps = self.overlaps(poses, masks)
         status = np.zeros(self.n_people, np.int8)
         lost = self.config.lost
+
+        def history(recent, person):
+            return [] if recent is None else list(recent[person])
+
         for person in range(self.n_people):
-            recent = [] if recent_scores is None else list(recent_scores[person])
-            if not (check_lost and lost.enabled) or not self._is_lost(scores[person], recent):
+            recent = history(recent_scores, person), history(recent_overlaps, person)
+            if not (check_lost and lost.enabled) or not self._is_lost(
+                    scores[person], overlaps[person], *recent):
                 continue
             status[person] = LOST
             pose, n, how = self.bootstrap(images, backgrounds, poses, person,
                                           foreground=self._share(images, backgrounds, poses,
-                                                                 person))
+                                                                 person),
+                                          facing=poses[person])
             evaluations[person] += n
             if pose is None:
                 continue
@@ -577,9 +607,20 @@ class Tracker:
             s2 = final_scores(self.synth, scene2, trial, self.config.chamfer)[person]
             if s2 < scores[person]:
                 poses, scores[person] = trial, s2
-                status[person] = INITIALIZED if not self._is_lost(s2, recent) else LOST
+                overlaps = self.overlaps(poses, masks)
+                status[person] = (INITIALIZED if not self._is_lost(s2, overlaps[person], *recent)
+                                  else LOST)
         return FrameEstimate(poses, scores, status, evaluations, predicted, tuple(analyses),
-                             tuple(views))
+                             tuple(views), overlaps)
+
+    def overlaps(self, poses, masks) -> np.ndarray:
+        """(K,) silhouette overlap of every person's pose (``poses``, (K, 22))
+        with the foreground ``masks`` (one (H, W) bool per camera), all
+        synthesized together
+        (:func:`~hiatrack.tracking.evaluate.silhouette_overlap`)."""
+        from hiatrack.tracking.evaluate import silhouette_overlap
+
+        return silhouette_overlap(self.synth.render(poses), masks, self.n_people)
 
     def _share(self, images, backgrounds, poses, person):
         """With several people, ``person``'s share of the foreground for a
@@ -604,9 +645,14 @@ class Tracker:
             positions[person] = found.positions[int(np.argmin(d))]
         return split_foreground(masks, self.cameras, positions, height_mm=height)[person]
 
-    def _is_lost(self, score: float, recent) -> bool:
+    def _is_lost(self, score: float, overlap: float, recent_scores=(),
+                 recent_overlaps=()) -> bool:
+        """The lost test of :class:`~hiatrack.tracking.config.LostConfig`."""
         lost = self.config.lost
-        if score > lost.score_px:
+        if score > lost.score_px or overlap < lost.overlap:
             return True
-        recent = [s for s in recent if np.isfinite(s)][-lost.window:]
-        return bool(recent) and score > lost.ratio * float(np.median(recent))
+        recent = [s for s in recent_scores if np.isfinite(s)][-lost.window:]
+        if recent and score > lost.ratio * float(np.median(recent)):
+            return True
+        recent = [s for s in recent_overlaps if np.isfinite(s)][-lost.window:]
+        return bool(recent) and overlap < lost.overlap_ratio * float(np.median(recent))

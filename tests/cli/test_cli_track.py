@@ -67,6 +67,33 @@ def test_track_writes_every_output_and_resumes(tmp_path, small_config):
     assert tr.status[0, 2] == 0
 
 
+def test_a_resumed_run_has_the_lost_test_history_of_an_uninterrupted_one(tmp_path, small_config,
+                                                                       monkeypatch):
+    """The track file keeps the scores but not the silhouette overlaps; a
+    resumed run recomputes them from the recording, to the same values."""
+    from hiatrack.tracking.tracker import Tracker
+
+    seen = []
+    step = Tracker.step
+
+    def spy(self, images, backgrounds, predicted, recent_scores=None, **kw):
+        seen.append(([list(s) for s in recent_scores], [list(o) for o in kw["recent_overlaps"]]))
+        return step(self, images, backgrounds, predicted, recent_scores, **kw)
+
+    monkeypatch.setattr(Tracker, "step", spy)
+    model = REC / "ground_truth" / "model.json"
+    init = REC / "ground_truth" / "track.h5"
+    common = ("--model", model, "--config", small_config, "--init-pose", init)
+    assert run(REC, *common, "-o", tmp_path / "a.h5", "--frames", "0:3") == 0
+    straight = seen[-1]
+    assert run(REC, *common, "-o", tmp_path / "b.h5", "--frames", "0:2") == 0
+    assert run(REC, *common, "-o", tmp_path / "b.h5", "--frames", "0:3", "--resume") == 0
+    resumed = seen[-1]
+    assert len(straight[1][0]) == 2 and 0.8 < min(straight[1][0]) <= 1
+    np.testing.assert_allclose(resumed[0], straight[0], rtol=1e-12)
+    np.testing.assert_allclose(resumed[1], straight[1], rtol=1e-12)
+
+
 def test_bad_inputs_are_one_line_errors(tmp_path, small_config, capsys):
     model = REC / "ground_truth" / "model.json"
     bad_model = tmp_path / "model.json"

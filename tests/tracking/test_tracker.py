@@ -83,3 +83,39 @@ def test_a_wrong_pose_is_judged_lost_and_the_bootstrap_recovers(rec):
     est = tracker.step(images, bgs, wrong[None], [[0.6] * 5])
     assert est.status[0] == 1  # re-initialized
     assert mpjpe(rec.model, est.poses[0], rec.poses[t, 0]) < 60
+
+
+def test_a_rebootstrap_keeps_the_facing_of_the_lost_fit(rec, monkeypatch):
+    """Only facing candidates within 90 degrees of ``facing`` are refined
+    (a lost fit that drifted off the body still faces about the right way;
+    the full circle would let a backwards fit win on one frame's edges)."""
+    import hiatrack.tracking.bootstrap as bootstrap_module
+    from hiatrack.tracking.bootstrap import Bootstrap
+    from hiatrack.tracking.tracker import facing_angle_deg
+
+    tracker = Tracker(rec.model, rec.rig.cameras)
+    truth = rec.poses[0, 0]
+    twist = POSE_INDEX["torso_twist"]
+    turned = []
+    for turn in range(0, 360, 45):
+        cand = truth.copy()
+        cand[twist] = (truth[twist] + turn + 180.0) % 360.0 - 180.0
+        turned.append(cand)
+    monkeypatch.setattr(bootstrap_module, "bootstrap_person",
+                        lambda *a, **k: Bootstrap(turned[4], "ok", (0, 1), 8, tuple(turned[::-1])))
+    refined = []
+
+    def refine(plain, poses, person, score, rounds=3):
+        refined.append(poses[person].copy())
+        return poses[person], facing_angle_deg(poses[person], truth), 1
+
+    monkeypatch.setattr(tracker, "_refine", refine)
+    images, bgs = frame(rec, 0)
+    backwards = turned[4]
+    pose, _, _ = tracker.bootstrap(images, bgs, truth[None], 0, facing=backwards)
+    assert refined and all(facing_angle_deg(p, backwards) <= 90.0 + 1e-6 for p in refined)
+    # the refined score (here the angle to the truth) picks among those
+    assert abs(facing_angle_deg(pose, truth) - 90.0) < 1e-6
+    refined.clear()
+    pose, _, _ = tracker.bootstrap(images, bgs, truth[None], 0)  # no prior: every facing
+    assert facing_angle_deg(pose, truth) < 1e-6
