@@ -257,9 +257,29 @@ def _window(poly, W, H, rows):
 
 
 @numba.njit(cache=True, error_model="numpy")
+def _wanted_box(poly, group, want, rows):
+    """Inclusive pixel box ``(X0, Y0, X1, Y1)`` of the polygons of the
+    wanted groups (rows from :func:`_window`; ``X1 < X0``: none drawn)."""
+    X0, Y0, X1, Y1 = 1 << 30, 1 << 30, -1, -1
+    for p in range(poly.shape[0]):
+        if not want[group[p]] or rows[p, 1] < rows[p, 0]:
+            continue
+        Y0, Y1 = min(Y0, rows[p, 0]), max(Y1, rows[p, 1])
+        for k in range(poly.shape[1]):
+            X0 = min(X0, int(math.ceil(poly[p, k, 0])))
+            X1 = max(X1, int(math.floor(poly[p, k, 0])))
+    if Y1 < Y0:
+        X1 = X0 - 1
+    return X0, Y0, X1, Y1
+
+
+@numba.njit(cache=True, error_model="numpy")
 def _one_view(poly, places, surfaces, group, same, want, W, H, xn, yn, rows, box, out):
     """Contour pixels ``(x, y, group)`` of one hypothesis in one camera
-    into ``out``; returns how many."""
+    into ``out``; returns how many. Only the pixels of ``box`` are drawn:
+    it must hold every pixel of the wanted groups and 2 more around them
+    (a contour pixel's neighbour, whose depth is decided by its own
+    neighbours), or reach the edge of everything drawn."""
     P = poly.shape[0]
     X0, Y0, X1, Y1 = box[0], box[1], box[2], box[3]
     if X1 < X0:
@@ -270,8 +290,8 @@ def _one_view(poly, places, surfaces, group, same, want, W, H, xn, yn, rows, box
     lab = np.full((Rw, Cw), -1, np.int8)
     # Depths are set (and read) only where two groups meet.
     zb = np.empty((Rw, Cw))
-    xl = np.empty(Rw, np.float64)
-    xr = np.empty(Rw, np.float64)
+    xl = np.empty(H, np.float64)  # a part's rows may reach past the window
+    xr = np.empty(H, np.float64)
     for p in range(P):
         y_lo, y_hi = rows[p, 0], rows[p, 1]
         if y_hi < y_lo:
@@ -280,8 +300,10 @@ def _one_view(poly, places, surfaces, group, same, want, W, H, xn, yn, rows, box
         _spans(poly[p], poly.shape[1], y_lo, n_rows, W, H, xl, xr)
         pb = np.int64(1) << p
         for i in range(n_rows):
-            cl = max(math.ceil(min(max(xl[i], -1.0), float(W))), 0.0)
-            cr = min(math.floor(min(max(xr[i], -1.0), float(W))), W - 1.0)
+            if y_lo + i < Y0 or y_lo + i > Y1:
+                continue
+            cl = max(math.ceil(min(max(xl[i], -1.0), float(W))), 0.0, float(X0))
+            cr = min(math.floor(min(max(xr[i], -1.0), float(W))), W - 1.0, float(X1))
             if cr < cl:
                 continue
             r = y_lo + i - Y0 + 1
@@ -405,9 +427,16 @@ def whole_contours(poly, places, surfaces, group, want, W, H, xn, yn):
     for it in range(n):
         ci, bi = it // B, it % B
         X0, Y0, X1, Y1 = _window(poly[ci, bi], W, H, rows)
-        box[0], box[1], box[2], box[3] = X0, Y0, X1, Y1
         if X1 < X0:
             continue
+        # Only around the wanted groups' parts (a limb's hypotheses: the
+        # limb, not the whole person).
+        x0, y0, x1, y1 = _wanted_box(poly[ci, bi], group, want, rows)
+        if x1 < x0:
+            continue
+        X0, Y0 = max(X0, x0 - 2), max(Y0, y0 - 2)
+        X1, Y1 = min(X1, x1 + 2), min(Y1, y1 + 2)
+        box[0], box[1], box[2], box[3] = X0, Y0, X1, Y1
         need = n_out + (X1 - X0 + 1) * (Y1 - Y0 + 1)   # at most every pixel
         if need > out.shape[0]:
             grown = np.empty((max(need, 2 * out.shape[0]), 3), np.int32)
