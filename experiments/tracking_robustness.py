@@ -1,5 +1,6 @@
-"""Robustness of the tracker: MPJPE under image noise, fewer cameras,
-calibration error and model shape error (issue 5's sweep).
+"""Robustness of the tracker: MPJPE, and the frames lost or re-initialized,
+under image noise, fewer cameras, calibration error and model shape error
+(issue 5's sweep).
 
 Every condition tracks the first frames of the ``two-elbow-rotation``
 motion (4 cameras, 320x240) from the true first pose with the default
@@ -32,7 +33,9 @@ sys.path.insert(0, str(ROOT))
 REC = ROOT / "fixtures" / "two-elbow-rotation"
 
 
-def track_error(recording, model, frames, calibration=None) -> tuple[float, float]:
+def track_error(recording, model, frames, calibration=None) -> tuple[float, float, int, int]:
+    """MPJPE mean and worst (mm) over frames 1 .. frames-1, and how many of
+    them were lost and re-initialized."""
     from hiatrack.actions.track import run_track
     from hiatrack.io.track_h5 import read_track
 
@@ -43,7 +46,9 @@ def track_error(recording, model, frames, calibration=None) -> tuple[float, floa
                   frames=(0, frames), progress=False)
         tr = read_track(out)
     err = np.linalg.norm(tr.joints[0] - truth.joints[0, tr.frames], axis=2).mean(axis=1)
-    return float(err[1:].mean()), float(err[1:].max())
+    status = tr.status[0, 1:]
+    return (float(err[1:].mean()), float(err[1:].max()), int(np.sum(status == 2)),
+            int(np.sum(status == 1)))
 
 
 def render(tmp: Path, name: str, frames: int, *extra) -> Path:
@@ -93,9 +98,9 @@ def main(argv=None) -> int:
             m.write_text(json.dumps(doc))
             rows.append((f"model part sizes x{scale}", track_error(REC, m, n)))
     print(f"two-elbow-rotation, frames 1..{n - 1} from the true first pose; MPJPE mm")
-    print(f"{'condition':>42} {'mean':>7} {'worst':>7}")
-    for name, (mean, worst) in rows:
-        print(f"{name:>42} {mean:7.1f} {worst:7.1f}")
+    print(f"{'condition':>42} {'mean':>7} {'worst':>7} {'lost':>5} {'re-init':>7}")
+    for name, (mean, worst, lost, reinit) in rows:
+        print(f"{name:>42} {mean:7.1f} {worst:7.1f} {lost:5d} {reinit:7d}")
     return 0
 
 

@@ -95,6 +95,18 @@ def _read_frame(layout, t, skip_bad):
     return images
 
 
+def _motion_since_reinit(poses, status) -> list:
+    """The poses (T, 22) the prediction extrapolates: those since the last
+    (re-)initialized frame (a re-bootstrap jumps, and a velocity or
+    acceleration fitted across the jump would carry it on), finite ones
+    only (skipped frames)."""
+    from hiatrack.tracking.tracker import INITIALIZED
+
+    starts = np.flatnonzero(np.asarray(status) == INITIALIZED)
+    since = poses[starts[-1] if starts.size else 0:]
+    return [p for p in since if np.all(np.isfinite(p))]
+
+
 def _recent_overlaps(tracker, layout, backgrounds, done, window: int, skip_bad) -> list:
     """Per person, the silhouette overlaps of its last ``window`` frames
     not lost in the track ``done``, recomputed from the recording (the track
@@ -233,7 +245,7 @@ def run_track(recording, model_path, out, *, calibration=None, config=None, n_pe
         if len(done.frames):
             start = int(done.frames[-1]) + 1
             for k in range(n_people):
-                history[k] = list(done.poses[k])
+                history[k] = _motion_since_reinit(done.poses[k], done.status[k])
                 scores[k] = [s for s, st in zip(done.score[k], done.status[k]) if st != LOST]
     elif init_pose is not None:
         init_pose = np.asarray(init_pose, np.float64).reshape(n_people, -1)
@@ -323,6 +335,8 @@ def run_track(recording, model_path, out, *, calibration=None, config=None, n_pe
                 video_writer.write(overlay_mosaic(images, layout.rig.names, tracker.synth,
                                                   poses))
             for k in range(n_people):
+                if status[k] == INITIALIZED:  # a new start: nothing to extrapolate across
+                    history[k] = []
                 if np.all(np.isfinite(poses[k])):
                     history[k].append(poses[k])
                 if status[k] != LOST:

@@ -94,6 +94,46 @@ def test_a_resumed_run_has_the_lost_test_history_of_an_uninterrupted_one(tmp_pat
     np.testing.assert_allclose(resumed[1], straight[1], rtol=1e-12)
 
 
+def test_the_prediction_starts_anew_after_a_reinitialization(tmp_path, small_config, monkeypatch):
+    """A re-bootstrapped pose jumps; the velocity and acceleration models
+    must not extrapolate across the jump, in a run or a resumed one."""
+    from hiatrack.actions.track import _motion_since_reinit
+    from hiatrack.io.track_h5 import read_track
+    from hiatrack.tracking.tracker import FrameEstimate, Tracker
+
+    lengths = []
+    predict = Tracker.predict
+
+    def spy_predict(self, histories):
+        lengths.append(len(histories[0]))
+        return predict(self, histories)
+
+    def fake_step(self, images, backgrounds, predicted, recent_scores=None, **kw):
+        frame = len(lengths)  # frame t is predicted from t frames (the first is not)
+        status = np.array([1 if frame == 2 else 0], np.int8)
+        return FrameEstimate(np.array(predicted, float), np.ones(1), status, np.ones(1, np.int64),
+                             predicted, (), (), np.ones(1))
+
+    monkeypatch.setattr(Tracker, "predict", spy_predict)
+    monkeypatch.setattr(Tracker, "step", fake_step)
+    model = REC / "ground_truth" / "model.json"
+    init = REC / "ground_truth" / "track.h5"
+    out = tmp_path / "t.h5"
+    common = ("--model", model, "--config", small_config, "--init-pose", init,
+              "--prediction", "velocity")
+    assert run(REC, *common, "-o", out, "--frames", "0:5") == 0
+    assert lengths == [1, 2, 1, 2]  # frames 1-4: re-initialized at frame 2
+    tr = read_track(out)
+    assert tr.status[0].tolist() == [1, 0, 1, 0, 0]
+    assert len(_motion_since_reinit(tr.poses[0], tr.status[0])) == 3
+    lengths.clear()
+    assert run(REC, *common, "-o", out, "--frames", "0:6", "--resume") == 0
+    assert lengths == [3]
+    nan = np.full((3, 22), np.nan)
+    nan[0] = 1.0
+    assert len(_motion_since_reinit(nan, np.zeros(3))) == 1  # skipped frames left out
+
+
 def test_bad_inputs_are_one_line_errors(tmp_path, small_config, capsys):
     model = REC / "ground_truth" / "model.json"
     bad_model = tmp_path / "model.json"
