@@ -54,3 +54,38 @@ def scene_distances(mx, my, offsets, sx, sy, threshold, out):
             d = np.sqrt(np.float32(best))
             if d <= threshold:
                 out[h, s] = d
+
+
+@numba.njit(cache=True)
+def robust_means(dd, offsets, theta, k_sigma, means):
+    """:func:`hiatrack.imaging.chamfer.robust_means` with a threshold
+    ``theta``: fill ``means`` (G,) from ``dd`` (N,) float64 and ``offsets``
+    (G + 1,). The same sums in the same order as the numpy version's
+    ``bincount``, so the same means to the bit (``k_sigma`` inf: no
+    second rejection)."""
+    for g in range(offsets.size - 1):
+        a, b = offsets[g], offsets[g + 1]
+        if b <= a:
+            means[g] = 0.0
+            continue
+        n = 0
+        s = 0.0
+        for i in range(a, b):
+            if dd[i] <= theta:
+                n += 1
+                s += dd[i]
+        if np.isfinite(k_sigma):
+            mu = s / max(n, 1)
+            v = 0.0
+            for i in range(a, b):
+                if dd[i] <= theta:
+                    dev = dd[i] - mu
+                    v += dev * dev
+            limit = mu + k_sigma * np.sqrt(v / max(n, 1))
+            n = 0
+            s = 0.0
+            for i in range(a, b):
+                if dd[i] <= theta and dd[i] <= limit:
+                    n += 1
+                    s += dd[i]
+        means[g] = s / n if n > 0 else theta

@@ -144,6 +144,30 @@ def test_robust_means_groups_equal_single_calls():
     np.testing.assert_allclose(means, [brute_robust_mean(g, 20.0) for g in groups])
 
 
+@pytest.mark.parametrize("k_sigma", [2.0, 0.5, np.inf])
+def test_compiled_robust_means_equal_numpy_to_the_bit(k_sigma):
+    """The numba kernel of the scoring (``imaging._kernels.robust_means``)
+    against the numpy ``bincount`` version: empty groups, points beyond θ,
+    inf and NaN, ties at the mean (σ = 0)."""
+    from hiatrack.imaging.score import _compiled_means, compiled_scoring
+
+    kernels = compiled_scoring()
+    if kernels is None:
+        pytest.skip("numba is not available")
+    rng = np.random.default_rng(3)
+    sizes = rng.integers(0, 60, 300)
+    sizes[:3] = (0, 1, 5)
+    dd = rng.exponential(6.0, sizes.sum()).astype(np.float32).astype(np.float64)
+    dd[rng.random(dd.size) < 0.05] = np.inf
+    dd[rng.random(dd.size) < 0.01] = np.nan
+    dd[1:6] = 3.0  # one group of equal distances
+    offsets = np.concatenate([[0], np.cumsum(sizes)])
+    cfg = ChamferConfig(20.0, k_sigma)
+    want, _ = robust_means(dd, offsets, cfg)
+    got, _ = _compiled_means(kernels, dd, offsets, cfg)
+    np.testing.assert_array_equal(got, want)
+
+
 def test_outlier_rejection_drops_far_points_then_the_two_sigma_tail():
     dd = np.array([1.0] * 20 + [6.0] + [99.0])
     mean, kept = robust_mean(dd, ChamferConfig(threshold=50.0))
