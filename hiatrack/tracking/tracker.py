@@ -147,9 +147,10 @@ class Tracker:
                     for img, bg, v, cam in zip(images, backgrounds, views, self.cameras)]
         return analyses, scene_edges(analyses, metric=self.config.analysis.metric), views
 
-    def reanalyze(self, analyses, poses):
+    def reanalyze(self, analyses, poses, *, views=None):
         """The filtering and assignment of ``analyses`` redone for ``poses``
-        (K, 22), on the same edges and foreground.
+        (K, 22), on the same edges and foreground (``views``: their
+        synthesized views, if already rendered).
 
         Returns
         -------
@@ -158,7 +159,7 @@ class Tracker:
         """
         from hiatrack.imaging.analysis import reassign, scene_edges
 
-        views = self.synth.render(poses)
+        views = self.synth.render(poses) if views is None else views
         analyses = [reassign(a, v, self.config.analysis) for a, v in zip(analyses, views)]
         return analyses, scene_edges(analyses, metric=self.config.analysis.metric)
 
@@ -577,11 +578,12 @@ class Tracker:
                 base, base_scene = self.reanalyze(analyses, poses)
             poses[person], evaluations[person] = self.search(base_scene, poses, person,
                                                              analyses=base)
+        final = self.synth.render(poses)
         if self.config.search.reassign:
-            _, scene = self.reanalyze(analyses, poses)
+            _, scene = self.reanalyze(analyses, poses, views=final)
         scores = final_scores(self.synth, scene, poses, self.config.chamfer)
         masks = [a.foreground.mask for a in analyses]
-        overlaps = self.overlaps(poses, masks)
+        overlaps = self.overlaps(poses, masks, views=final)
         status = np.zeros(self.n_people, np.int8)
         lost = self.config.lost
 
@@ -613,14 +615,15 @@ class Tracker:
         return FrameEstimate(poses, scores, status, evaluations, predicted, tuple(analyses),
                              tuple(views), overlaps)
 
-    def overlaps(self, poses, masks) -> np.ndarray:
+    def overlaps(self, poses, masks, *, views=None) -> np.ndarray:
         """(K,) silhouette overlap of every person's pose (``poses``, (K, 22))
         with the foreground ``masks`` (one (H, W) bool per camera), all
-        synthesized together
-        (:func:`~hiatrack.tracking.evaluate.silhouette_overlap`)."""
+        synthesized together (``views``, if already rendered;
+        :func:`~hiatrack.tracking.evaluate.silhouette_overlap`)."""
         from hiatrack.tracking.evaluate import silhouette_overlap
 
-        return silhouette_overlap(self.synth.render(poses), masks, self.n_people)
+        views = self.synth.render(poses) if views is None else views
+        return silhouette_overlap(views, masks, self.n_people)
 
     def _share(self, images, backgrounds, poses, person):
         """With several people, ``person``'s share of the foreground for a

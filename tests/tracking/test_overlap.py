@@ -85,3 +85,37 @@ def test_lost_when_the_overlap_falls_under_its_floor_or_its_recent_median(walk):
     off = Tracker(walk.model, walk.rig.cameras,
                   TrackConfig(lost=LostConfig(overlap=0.0, overlap_ratio=0.0)))
     assert not off._is_lost(1.0, 0.01, [1.0] * 5, [0.95] * 5)
+
+
+def test_a_fit_off_the_silhouette_is_lost_by_its_overlap_and_recovered(walk, monkeypatch):
+    """A fit that lags the turn (the search held at the prediction, as when
+    the edges follow the drifting pose) passes the chamfer tests, turned
+    off here, but not the overlap test; the re-bootstrap recovers."""
+    t = 18
+    images = [walk.frame(c, t) for c in walk.rig.names]
+    bgs = [walk.backgrounds[c] for c in walk.rig.names]
+    drifted = walk.poses[t].copy()
+    drifted[0, POSE_INDEX["torso_twist"]] += 15
+    drifted[0, POSE_INDEX["root_x"]] += 50
+
+    def tracker_with(**lost):
+        tracker = Tracker(walk.model, walk.rig.cameras,
+                          TrackConfig(lost=LostConfig(score_px=1e9, ratio=1e9, **lost)))
+        search, calls = tracker.search, []
+
+        def held(scene, poses, person, **kw):  # the frame's search: stays put
+            calls.append(1)
+            if len(calls) == 1:
+                return np.array(poses[person], np.float64), 0
+            return search(scene, poses, person, **kw)
+
+        monkeypatch.setattr(tracker, "search", held)
+        return tracker
+
+    est = tracker_with(overlap=0.0, overlap_ratio=0.0).step(images, bgs, drifted, [[1.0] * 5])
+    assert est.status[0] == 0 and est.overlaps[0] < 0.7
+    est = tracker_with().step(images, bgs, drifted, [[1.0] * 5], recent_overlaps=[[0.9] * 5])
+    assert est.status[0] == 1
+    assert est.overlaps[0] > 0.85
+    J = walk.model.joints(np.stack([est.poses[0], walk.poses[t, 0]]))
+    assert np.linalg.norm(J[0] - J[1], axis=-1).mean() < 40
