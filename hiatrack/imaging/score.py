@@ -27,7 +27,6 @@ Two terms per camera:
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 
 import numpy as np
@@ -199,8 +198,7 @@ def camera_terms(model_points, offsets, scene_points, scene_map,
     else:
         dd_model = np.zeros(0)
     kernels = compiled_scoring() if method == "auto" else None
-    means = robust_means if kernels is None else functools.partial(_compiled_means, kernels)
-    model_term = means(dd_model, offsets, config)[0]
+    model_term = _means(kernels, dd_model, offsets, config)
     n_scene = len(scene_points)
     if n_scene == 0:
         return model_term, np.zeros(n_hyp)
@@ -216,19 +214,20 @@ def camera_terms(model_points, offsets, scene_points, scene_map,
     else:
         dd_scene = _scene_distances(model_points, offsets, scene_points, (h, w),
                                     config.threshold)
-    scene_term = means(dd_scene.ravel(), np.arange(n_hyp + 1) * n_scene, config)[0]
+    scene_term = _means(kernels, dd_scene.ravel(), np.arange(n_hyp + 1) * n_scene, config)
     return model_term, scene_term
 
 
-def _compiled_means(kernels, dd, offsets, config):
-    """:func:`~hiatrack.imaging.chamfer.robust_means`' means by the numba
-    kernel (the same to the bit; ``kept`` is not computed: None)."""
-    if config.threshold is None:
-        return robust_means(dd, offsets, config)
+def _means(kernels, dd, offsets, config):
+    """The means of :func:`~hiatrack.imaging.chamfer.robust_means`, by the
+    numba kernel when ``kernels`` are loaded and θ is set (the same to the
+    bit)."""
+    if kernels is None or config.threshold is None:
+        return robust_means(dd, offsets, config)[0]
     out = np.empty(len(offsets) - 1)
     kernels.robust_means(np.asarray(dd, np.float64).ravel(), np.asarray(offsets, np.int64),
                          float(config.threshold), float(config.k_sigma), out)
-    return out, None
+    return out
 
 
 def _scene_distances_pairs(model_points, offsets, scene_points, threshold,

@@ -597,8 +597,7 @@ class Tracker:
                 continue
             status[person] = LOST
             pose, n, how = self.bootstrap(images, backgrounds, poses, person,
-                                          foreground=self._share(images, backgrounds, poses,
-                                                                 person),
+                                          foreground=self._share(masks, poses, person),
                                           facing=poses[person])
             evaluations[person] += n
             if pose is None:
@@ -625,19 +624,16 @@ class Tracker:
         views = self.synth.render(poses) if views is None else views
         return silhouette_overlap(views, masks, self.n_people)
 
-    def _share(self, images, backgrounds, poses, person):
-        """With several people, ``person``'s share of the foreground for a
-        re-bootstrap: split by the floor positions of the others' current
-        fits and, for this person, of the located column
-        (:func:`~hiatrack.tracking.bootstrap.locate_people`) nearest its
-        current fit."""
+    def _share(self, masks, poses, person):
+        """With several people, ``person``'s share of the foreground
+        ``masks`` (one per camera) for a re-bootstrap: split by the floor
+        positions of the others' current fits and, for this person, of the
+        located column (:func:`~hiatrack.tracking.bootstrap.locate_people`)
+        nearest its current fit."""
         if self.n_people == 1:
             return None
-        from hiatrack.imaging.analysis import analyze_view
         from hiatrack.tracking.bootstrap import head_top_height, locate_people, split_foreground
 
-        masks = [analyze_view(img, bg, self.config.analysis, camera=cam.name).foreground.mask
-                 for img, bg, cam in zip(images, backgrounds, self.cameras)]
         model = self.model(person)
         height = model.standing_root_z() + head_top_height(model)
         found = locate_people(masks, self.cameras, self.n_people, height_mm=height)
@@ -652,10 +648,12 @@ class Tracker:
                  recent_overlaps=()) -> bool:
         """The lost test of :class:`~hiatrack.tracking.config.LostConfig`."""
         lost = self.config.lost
-        if score > lost.score_px or overlap < lost.overlap:
-            return True
-        recent = [s for s in recent_scores if np.isfinite(s)][-lost.window:]
-        if recent and score > lost.ratio * float(np.median(recent)):
-            return True
-        recent = [s for s in recent_overlaps if np.isfinite(s)][-lost.window:]
-        return bool(recent) and overlap < lost.overlap_ratio * float(np.median(recent))
+
+        def median(recent):  # of the last ``window`` finite values; None if none
+            recent = [s for s in recent if np.isfinite(s)][-lost.window:]
+            return float(np.median(recent)) if recent else None
+
+        ms, mo = median(recent_scores), median(recent_overlaps)
+        return bool(score > lost.score_px or overlap < lost.overlap
+                    or (ms is not None and score > lost.ratio * ms)
+                    or (mo is not None and overlap < lost.overlap_ratio * mo))

@@ -149,7 +149,7 @@ def test_compiled_robust_means_equal_numpy_to_the_bit(k_sigma):
     """The numba kernel of the scoring (``imaging._kernels.robust_means``)
     against the numpy ``bincount`` version: empty groups, points beyond θ,
     inf and NaN, ties at the mean (σ = 0)."""
-    from hiatrack.imaging.score import _compiled_means, compiled_scoring
+    from hiatrack.imaging.score import _means, compiled_scoring
 
     kernels = compiled_scoring()
     if kernels is None:
@@ -164,7 +164,7 @@ def test_compiled_robust_means_equal_numpy_to_the_bit(k_sigma):
     offsets = np.concatenate([[0], np.cumsum(sizes)])
     cfg = ChamferConfig(20.0, k_sigma)
     want, _ = robust_means(dd, offsets, cfg)
-    got, _ = _compiled_means(kernels, dd, offsets, cfg)
+    got = _means(kernels, dd, offsets, cfg)
     np.testing.assert_array_equal(got, want)
 
 

@@ -201,3 +201,26 @@ def test_settle_facings_tracks_close_alternatives_and_keeps_the_lower_mean(monke
     same, evaluations, switched = tracker.settle_facings([0, 1, 2], None, poses, others[1:])
     assert not followed and switched == [] and np.all(evaluations == 0)
     np.testing.assert_array_equal(same, poses)
+
+
+def test_a_rebootstraps_share_of_the_foreground_is_its_own_person():
+    """``Tracker._share``: a part of the frame's foreground (one split per
+    person asked for, by the located column nearest it), lying mostly
+    under that person's true silhouette and covering most of it."""
+    from hiatrack.tracking.tracker import Tracker
+
+    rec = load_recording("handshake")
+    tracker = Tracker(rec.model, rec.rig.cameras, n_people=2)
+    t = 5
+    images = [rec.frame(c, t) for c in rec.rig.names]
+    bgs = [rec.backgrounds[c] for c in rec.rig.names]
+    analyses, _, views = tracker.analyze(images, bgs, rec.poses[t])
+    masks = [a.foreground.mask for a in analyses]
+    shares = [tracker._share(masks, rec.poses[t], k) for k in (0, 1)]
+    for c, (mask, view) in enumerate(zip(masks, views)):
+        for k in (0, 1):
+            share = shares[k][c]
+            own = (view.labels > 0) & ((view.labels.astype(int) - 1) // 11 == k) & mask
+            assert not (share & ~mask).any()
+            assert (share & own).sum() > 0.8 * share.sum()
+            assert (share & own).sum() > 0.8 * own.sum()
