@@ -89,3 +89,58 @@ def robust_means(dd, offsets, theta, k_sigma, means):
                     n += 1
                     s += dd[i]
         means[g] = s / n if n > 0 else theta
+
+
+@numba.njit(cache=True)
+def euclidean_edt(src, roots):
+    """Exact Euclidean distance (float32) from every pixel of ``src`` (H, W)
+    uint8 to its nearest zero pixel: ``roots[k]`` of the integer squared
+    distance ``k``, found by Meijster, Roerdink and Hesselink's two
+    separable passes in integer arithmetic
+    (:func:`~hiatrack.imaging.distance.exact_euclidean`). ``roots`` must
+    reach ``(H - 1) ** 2 + (W - 1) ** 2``; ``src`` must hold a zero."""
+    H, W = src.shape
+    inf = H + W
+    g = np.empty((H, W), np.int32)
+    for x in range(W):
+        g[0, x] = 0 if src[0, x] == 0 else inf
+    for y in range(1, H):
+        for x in range(W):
+            g[y, x] = 0 if src[y, x] == 0 else g[y - 1, x] + 1
+    for y in range(H - 2, -1, -1):
+        for x in range(W):
+            if g[y + 1, x] < g[y, x]:
+                g[y, x] = g[y + 1, x] + 1
+    out = np.empty((H, W), np.float32)
+    f = np.empty(W, np.int64)
+    s = np.empty(W, np.int64)
+    t = np.empty(W, np.int64)
+    for y in range(H):
+        for x in range(W):
+            f[x] = np.int64(g[y, x]) * g[y, x]
+        q = 0
+        s[0] = 0
+        t[0] = 0
+        for u in range(1, W):
+            while q >= 0:
+                a = t[q] - s[q]
+                b = t[q] - u
+                if a * a + f[s[q]] <= b * b + f[u]:
+                    break
+                q -= 1
+            if q < 0:
+                q = 0
+                s[0] = u
+            else:
+                i = s[q]
+                w = 1 + (u * u - i * i + f[u] - f[i]) // (2 * (u - i))
+                if w < W:
+                    q += 1
+                    s[q] = u
+                    t[q] = w
+        for u in range(W - 1, -1, -1):
+            d = u - s[q]
+            out[y, u] = roots[d * d + f[s[q]]]
+            if u == t[q]:
+                q -= 1
+    return out

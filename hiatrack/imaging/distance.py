@@ -6,11 +6,12 @@ distance of a point set (eq. 3.8) is a sum of map values read at the points.
 
 Two metrics:
 
-* ``"euclidean"`` (default): the exact Euclidean distance,
-  ``cv2.distanceTransform(..., DIST_L2, DIST_MASK_PRECISE)``, rounded to
-  the float32 nearest ``sqrt(k)`` for the integer squared distance ``k``
-  (:func:`exact_euclidean`): OpenCV's values varied in the last bit between
-  calls on equal images, and scores built on them varied with them.
+* ``"euclidean"`` (default): the exact Euclidean distance, the float32
+  nearest ``sqrt(k)`` for the integer squared distance ``k``
+  (:func:`exact_euclidean`: a compiled integer transform, or
+  ``cv2.distanceTransform(..., DIST_L2, DIST_MASK_PRECISE)`` rounded to
+  it; OpenCV's own values varied in the last bit between calls on equal
+  images, and scores built on them varied with them).
 * ``"chamfer23"``: the 2-3 chamfer distance of the dissertation's two-pass
   algorithm (§3.4), local distances 2 (edge neighbour) and 3 (diagonal
   neighbour). It equals the shortest 8-connected path with those weights,
@@ -23,6 +24,8 @@ are ``(N, 2)`` ``(x, y)`` integer pixel coordinates.
 """
 
 from __future__ import annotations
+
+import functools
 
 import numpy as np
 
@@ -86,16 +89,19 @@ def distance_map(features, shape=None, *, metric: str = "euclidean") -> np.ndarr
 def exact_euclidean(src) -> np.ndarray:
     """Exact Euclidean distance transform of a uint8 image (0 = feature),
     the same float32 value for the same distance wherever the image lies in
-    memory.
+    memory: ``sqrt(k)`` rounded once to float32 for the integer squared
+    distance ``k`` to the nearest feature pixel.
 
-    ``cv2.distanceTransform`` with ``DIST_MASK_PRECISE`` is exact up to
+    With numba, ``k`` comes from Meijster, Roerdink and Hesselink's
+    separable algorithm in integer arithmetic
+    (:func:`hiatrack.imaging._kernels.euclidean_edt`; equal to the OpenCV
+    path below on every image tested, twice as fast at 320x240). Without
+    it: ``cv2.distanceTransform`` with ``DIST_MASK_PRECISE``, exact up to
     float32 rounding, but not always the same rounding: in the tracker two
     calls on equal images (different arrays) differed in the last bit
     (diagnostic run; the cause is inside OpenCV, presumably where its
-    vectorized code meets the arrays' memory alignment). The squared
-    distance between pixels is an integer ``k``, recovered by rounding
-    (exact for distances under ~2,000 px); the result is ``sqrt(k)``
-    rounded once to float32.
+    vectorized code meets the arrays' memory alignment). Its ``k`` is
+    recovered by rounding (exact for distances under ~2,000 px).
 
     Parameters
     ----------
@@ -106,10 +112,23 @@ def exact_euclidean(src) -> np.ndarray:
     -------
     (H, W) float32
     """
+    from hiatrack.compiled import load_kernels
+
+    kern = load_kernels("hiatrack.imaging._kernels")
+    src = np.ascontiguousarray(src, np.uint8)
+    if kern is not None:
+        return kern.euclidean_edt(src, _roots(*src.shape))
     import cv2
 
     d = cv2.distanceTransform(src, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
     return np.sqrt(np.rint(np.square(d, dtype=np.float64))).astype(np.float32)
+
+
+@functools.lru_cache(maxsize=8)
+def _roots(h: int, w: int) -> np.ndarray:
+    """float32 ``sqrt(k)`` for every squared distance ``k`` in an h x w image."""
+    return np.sqrt(np.arange((h - 1) ** 2 + (w - 1) ** 2 + 1, dtype=np.float64)).astype(
+        np.float32)
 
 
 def _as_mask(features, shape) -> np.ndarray:

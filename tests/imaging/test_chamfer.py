@@ -101,6 +101,37 @@ def test_euclidean_map_is_the_rounded_square_root_wherever_it_lies():
         np.testing.assert_array_equal(exact_euclidean(moved), want)
 
 
+def test_compiled_distance_transform_equals_brute_force_and_opencv():
+    """The integer (Meijster) transform: the float32 root of the brute-force
+    squared distance, equal to the OpenCV path's, on thin, wide, sparse and
+    dense images (features in a corner, a single row or column)."""
+    import cv2
+
+    from hiatrack.compiled import load_kernels
+    from hiatrack.imaging.distance import _roots
+
+    kern = load_kernels("hiatrack.imaging._kernels")
+    if kern is None:
+        pytest.skip("numba not available")
+    rng = np.random.default_rng(11)
+    for trial in range(120):
+        h, w = (int(v) for v in rng.integers(1, 40, 2))
+        density = (0.0, 0.02, 0.3, 0.95)[trial % 4]
+        src = np.where(rng.random((h, w)) < density, 0, 255).astype(np.uint8)
+        if trial % 7 == 0:
+            src[:] = 255
+        if not (src == 0).any():
+            src[rng.integers(h), rng.integers(w)] = 0
+        fy, fx = np.nonzero(src == 0)
+        ys, xs = np.mgrid[0:h, 0:w]
+        d2 = ((ys[..., None] - fy) ** 2 + (xs[..., None] - fx) ** 2).min(axis=2)
+        want = np.sqrt(d2.astype(np.float64)).astype(np.float32)
+        np.testing.assert_array_equal(kern.euclidean_edt(src, _roots(h, w)), want)
+        ocv = cv2.distanceTransform(src, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+        ocv = np.sqrt(np.rint(np.square(ocv, dtype=np.float64))).astype(np.float32)
+        np.testing.assert_array_equal(ocv, want)
+
+
 def test_distance_map_without_features_is_infinite():
     for metric in ("euclidean", "chamfer23"):
         d = distance_map(np.zeros((4, 6), bool), metric=metric)
