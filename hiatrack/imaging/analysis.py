@@ -168,7 +168,8 @@ def dilate(mask: np.ndarray, radius: int) -> np.ndarray:
 
 
 def analyze_view(image, background, config: AnalysisConfig = AnalysisConfig(), *,
-                 predicted=None, camera: str = "", unit_maps=None) -> ViewAnalysis:
+                 predicted=None, camera: str = "", unit_maps=None,
+                 maps=None) -> ViewAnalysis:
     """Run the image analysis of §3.5 on one camera's frame.
 
     Parameters
@@ -186,6 +187,8 @@ def analyze_view(image, background, config: AnalysisConfig = AnalysisConfig(), *
     unit_maps : (K, 5, H, W) float32, optional, keyword-only
         :func:`~hiatrack.imaging.assign.unit_distance_maps` of ``predicted``
         if already computed.
+    maps : MapCache, optional, keyword-only
+        Where distance maps are kept and looked up (:func:`reassign`).
     """
     from hiatrack.imaging.edges import detect_edges, link_edges, split_constant_curvature
     from hiatrack.imaging.foreground import subtract_background
@@ -213,11 +216,11 @@ def analyze_view(image, background, config: AnalysisConfig = AnalysisConfig(), *
                             f"{image.shape[1]}x{image.shape[0]}")
     plain = ViewAnalysis(camera, edges, fg, fg_edges, fg_edges,
                          np.zeros((len(fg_edges.points), 0), bool), 0)
-    return reassign(plain, predicted, config, unit_maps=unit_maps)
+    return reassign(plain, predicted, config, unit_maps=unit_maps, maps=maps)
 
 
 def reassign(analysis: ViewAnalysis, predicted, config: AnalysisConfig = AnalysisConfig(), *,
-             unit_maps=None) -> ViewAnalysis:
+             unit_maps=None, maps=None) -> ViewAnalysis:
     """Steps 4–5 of the analysis (model-guided filtering and edge
     assignment) redone for another prediction, on the edges and foreground
     already found.
@@ -229,6 +232,9 @@ def reassign(analysis: ViewAnalysis, predicted, config: AnalysisConfig = Analysi
     predicted : SynthView
     config : AnalysisConfig
     unit_maps : (K, 5, H, W) float32, optional, keyword-only
+    maps : MapCache, optional, keyword-only
+        Where the units' distance maps are kept and looked up
+        (:class:`~hiatrack.imaging.distance.MapCache`).
 
     Returns
     -------
@@ -242,7 +248,7 @@ def reassign(analysis: ViewAnalysis, predicted, config: AnalysisConfig = Analysi
                             f"{analysis.foreground.mask.shape[1]}x"
                             f"{analysis.foreground.mask.shape[0]}")
     if unit_maps is None:
-        unit_maps = unit_distance_maps(predicted, metric=config.metric)
+        unit_maps = unit_distance_maps(predicted, metric=config.metric, maps=maps)
     flat_maps = unit_maps.reshape((-1,) + unit_maps.shape[2:])
     model_map = flat_maps.min(axis=0)
     kept = filter_segments(analysis.foreground_edges, model_map, config.filter_threshold_px)
@@ -252,12 +258,13 @@ def reassign(analysis: ViewAnalysis, predicted, config: AnalysisConfig = Analysi
                                n_people=unit_maps.shape[0])
 
 
-def scene_edges(analyses, *, metric: str = "euclidean"):
+def scene_edges(analyses, *, metric: str = "euclidean", maps=None):
     """:class:`~hiatrack.imaging.score.SceneEdges` of one frame's views
-    (all analysed with a prediction)."""
+    (all analysed with a prediction); ``maps``: where its distance maps
+    are kept (:class:`~hiatrack.imaging.distance.MapCache`)."""
     from hiatrack.imaging.score import SceneEdges
 
     if any(a.n_people == 0 for a in analyses):
         raise HiatrackError("scene edges need views analysed with a prediction")
     return SceneEdges([a.all_unit_points() for a in analyses],
-                      [a.kept.shape for a in analyses], metric=metric)
+                      [a.kept.shape for a in analyses], metric=metric, maps=maps)

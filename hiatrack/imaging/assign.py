@@ -20,7 +20,7 @@ import numpy as np
 from hiatrack.errors import HiatrackError
 
 
-def unit_distance_maps(view, *, metric: str = "euclidean") -> np.ndarray:
+def unit_distance_maps(view, *, metric: str = "euclidean", maps=None) -> np.ndarray:
     """Distance maps of the predicted occluding contours of every unit.
 
     Parameters
@@ -28,6 +28,9 @@ def unit_distance_maps(view, *, metric: str = "euclidean") -> np.ndarray:
     view : SynthView
         The synthesized view of the predicted poses (one camera).
     metric : {"euclidean", "chamfer23"}, keyword-only
+    maps : MapCache, optional, keyword-only
+        Where the maps are kept and looked up
+        (:class:`~hiatrack.imaging.distance.MapCache`).
 
     Returns
     -------
@@ -38,7 +41,8 @@ def unit_distance_maps(view, *, metric: str = "euclidean") -> np.ndarray:
     from hiatrack.imaging.distance import distance_map
 
     shape = view.labels.shape
-    return np.stack([np.stack([distance_map(np.asarray(c).reshape(-1, 2), shape, metric=metric)
+    one = distance_map if maps is None else maps
+    return np.stack([np.stack([one(np.asarray(c).reshape(-1, 2), shape, metric=metric)
                                for c in person]) for person in view.contours])
 
 

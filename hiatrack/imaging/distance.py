@@ -86,6 +86,46 @@ def distance_map(features, shape=None, *, metric: str = "euclidean") -> np.ndarr
     return exact_euclidean(np.where(mask, 0, 255).astype(np.uint8))
 
 
+class MapCache:
+    """Distance maps kept by their feature points: a map asked for again
+    (the same points, image shape and metric) is returned, not recomputed.
+
+    A tracker's re-analyses after each search stage redraw every unit's
+    predicted contour, and most are unchanged (the stage moved one unit):
+    on ``two-elbow-rotation`` 112 of 832 maps asked for in 4 frames were
+    distinct (diagnostic run). The maps are returned read-only; the least
+    recently used are dropped beyond ``max_bytes``.
+
+    Parameters
+    ----------
+    max_bytes : int
+        Memory kept for maps (default 64 MiB: 200 maps of 320x240).
+    """
+
+    def __init__(self, max_bytes: int = 64 << 20):
+        import collections
+
+        self.max_bytes = int(max_bytes)
+        self._maps = collections.OrderedDict()
+        self._bytes = 0
+
+    def __call__(self, points_px, shape, *, metric: str = "euclidean") -> np.ndarray:
+        """:func:`distance_map` of points ``(N, 2)`` in an image ``shape``."""
+        pts = np.ascontiguousarray(np.asarray(points_px).reshape(-1, 2), np.int64)
+        key = (pts.tobytes(), int(shape[0]), int(shape[1]), metric)
+        got = self._maps.get(key)
+        if got is not None:
+            self._maps.move_to_end(key)
+            return got
+        got = distance_map(pts, shape, metric=metric)
+        got.flags.writeable = False
+        self._maps[key] = got
+        self._bytes += got.nbytes
+        while self._bytes > self.max_bytes and len(self._maps) > 1:
+            self._bytes -= self._maps.popitem(last=False)[1].nbytes
+        return got
+
+
 def exact_euclidean(src) -> np.ndarray:
     """Exact Euclidean distance transform of a uint8 image (0 = feature),
     the same float32 value for the same distance wherever the image lies in

@@ -66,9 +66,13 @@ class SceneEdges:
         ``(H, W)`` of every camera's image.
     metric : {"euclidean", "chamfer23"}, keyword-only
         Metric of the scene distance maps.
+    maps : MapCache, optional, keyword-only
+        Where the distance maps are kept and looked up besides this object
+        (:class:`~hiatrack.imaging.distance.MapCache`: the scenes of a
+        frame's re-analyses share most units' edges).
     """
 
-    def __init__(self, points, shapes, *, metric: str = "euclidean"):
+    def __init__(self, points, shapes, *, metric: str = "euclidean", maps=None):
         self.points = tuple(tuple(tuple(np.ascontiguousarray(np.asarray(u, np.int32)
                                                              .reshape(-1, 2))
                                         for u in person) for person in cam) for cam in points)
@@ -78,6 +82,7 @@ class SceneEdges:
                                 f"{len(self.shapes)} image shapes")
         self.metric = metric
         self._maps: dict = {}
+        self._shared = maps
 
     @property
     def n_cameras(self) -> int:
@@ -90,8 +95,9 @@ class SceneEdges:
         if key not in self._maps:
             from hiatrack.imaging.distance import distance_map
 
-            self._maps[key] = distance_map(self.points[camera][person][unit],
-                                           self.shapes[camera], metric=self.metric)
+            one = distance_map if self._shared is None else self._shared
+            self._maps[key] = one(self.points[camera][person][unit], self.shapes[camera],
+                                  metric=self.metric)
         return self._maps[key]
 
 

@@ -28,6 +28,7 @@ import numpy as np
 
 from hiatrack.body.pose import N_POSE, POSE_INDEX, rest_pose
 from hiatrack.errors import HiatrackError
+from hiatrack.imaging.distance import MapCache
 from hiatrack.tracking.config import SearchStage, TrackConfig
 from hiatrack.tracking.evaluate import StageEvaluator, final_scores
 from hiatrack.tracking.search import best_first
@@ -126,6 +127,8 @@ class Tracker:
         self.n_people = int(n_people)
         self.synth = Synthesizer(list(self.models) if len(self.models) > 1 else self.models[0],
                                  self.cameras)
+        # Distance maps by their points: a frame's re-analyses share most.
+        self._maps = MapCache()
 
     def model(self, person: int):
         return self.models[person if len(self.models) > 1 else 0]
@@ -143,9 +146,11 @@ class Tracker:
         from hiatrack.imaging.analysis import analyze_view, scene_edges
 
         views = self.synth.render(poses)
-        analyses = [analyze_view(img, bg, self.config.analysis, predicted=v, camera=cam.name)
+        analyses = [analyze_view(img, bg, self.config.analysis, predicted=v, camera=cam.name,
+                                 maps=self._maps)
                     for img, bg, v, cam in zip(images, backgrounds, views, self.cameras)]
-        return analyses, scene_edges(analyses, metric=self.config.analysis.metric), views
+        return analyses, scene_edges(analyses, metric=self.config.analysis.metric,
+                                     maps=self._maps), views
 
     def reanalyze(self, analyses, poses, *, views=None):
         """The filtering and assignment of ``analyses`` redone for ``poses``
@@ -160,8 +165,10 @@ class Tracker:
         from hiatrack.imaging.analysis import reassign, scene_edges
 
         views = self.synth.render(poses) if views is None else views
-        analyses = [reassign(a, v, self.config.analysis) for a, v in zip(analyses, views)]
-        return analyses, scene_edges(analyses, metric=self.config.analysis.metric)
+        analyses = [reassign(a, v, self.config.analysis, maps=self._maps)
+                    for a, v in zip(analyses, views)]
+        return analyses, scene_edges(analyses, metric=self.config.analysis.metric,
+                                     maps=self._maps)
 
     def search(self, scene, poses, person: int, *, stages=None, search=None, analyses=None):
         """The decomposed best-first search of one person (eq. 3.11–3.14).

@@ -288,3 +288,22 @@ def test_config_rejects_bad_values():
         ChamferConfig(threshold=-1)
     with pytest.raises(HiatrackError, match="k_sigma"):
         ChamferConfig(k_sigma=0)
+
+
+def test_map_cache_returns_the_map_of_the_same_points_and_bounds_its_memory():
+    from hiatrack.imaging.distance import MapCache
+
+    rng = np.random.default_rng(3)
+    shape = (30, 40)
+    sets = [random_points(rng, 5, shape) for _ in range(4)]
+    cache = MapCache(max_bytes=3 * 30 * 40 * 4)
+    first = [cache(p, shape) for p in sets[:3]]
+    for p, m in zip(sets[:3], first):
+        np.testing.assert_array_equal(m, distance_map(p, shape))
+        assert not m.flags.writeable
+    assert cache(sets[0].copy(), shape) is first[0]          # the same points: kept
+    assert cache(sets[0], shape, metric="chamfer23") is not first[0]
+    cache(sets[3], shape)                                    # over the budget: oldest dropped
+    assert cache(sets[1], shape) is not first[1]
+    np.testing.assert_array_equal(cache(np.zeros((0, 2), int), shape),
+                                  np.full(shape, np.inf, np.float32))
