@@ -107,6 +107,8 @@ NEAR_MM = 1.0
 #: (part, placement) outlines of parts that do not move kept by ``render_whole``
 #: (64 bases' worth).
 _STILL_OUTLINES = 64 * N_PARTS
+#: Poses whose forward kinematics render_whole keeps (per Synthesizer).
+_KEPT_KINEMATICS = 256
 
 
 # --------------------------------------------------------------------------
@@ -1083,12 +1085,21 @@ class Synthesizer:
         return poses
 
     def _kinematics(self, poses):
-        """Rotations (K, 11, 3, 3), centres (K, 11, 3)."""
+        """Rotations (K, 11, 3, 3), centres (K, 11, 3); each person's kept
+        for the last ``_KEPT_KINEMATICS`` poses (a search's bases repeat)."""
+        kept = self._kernel_cache.setdefault("kinematics", {})
         Rs, cs = [], []
         for i, pose in enumerate(poses):
-            kin = self._model(i).forward_kinematics(pose[None])
-            Rs.append(kin.rotations[0])
-            cs.append(kin.centers[0])
+            key = (i, pose.tobytes())
+            got = kept.get(key)
+            if got is None:
+                kin = self._model(i).forward_kinematics(pose[None])
+                got = (kin.rotations[0], kin.centers[0])
+                if len(kept) >= _KEPT_KINEMATICS:
+                    kept.pop(next(iter(kept)))
+                kept[key] = got
+            Rs.append(got[0])
+            cs.append(got[1])
         return np.stack(Rs), np.stack(cs)
 
     def _part(self, person, part, R, c, cam):
@@ -1582,17 +1593,14 @@ class Synthesizer:
         for j, g in enumerate(parts):
             outline = self._outline(int(g) // N_PARTS, int(g) % N_PARTS)
             jobs.setdefault(id(outline), (outline, []))[1].append(j)
-        R_cam = np.stack([cm.R for cm in self._cams])
-        t_cam = np.stack([cm.t for cm in self._cams])
         results = []
         for outline, members in jobs.values():
             m = np.array(members)
             n = B * len(m)
             Ri = np.broadcast_to(R[:, m], (n_cam, B, len(m), 3, 3)).reshape(-1, 3, 3)
             ci = np.broadcast_to(c[:, m], (n_cam, B, len(m), 3)).reshape(-1, 3)
-            Rc, tc = _compose_rows(np.repeat(R_cam, n, axis=0), np.repeat(t_cam, n, axis=0),
-                                   Ri, ci)
-            cams = _CamStack([cm for cm in self._cams for _ in range(n)])
+            R_cam, t_cam, cams = self._camera_rows(n)
+            Rc, tc = _compose_rows(R_cam, t_cam, Ri, ci)
             poly = outline.polygons(Rc, tc, cams)
             poly = poly if isinstance(poly, np.ndarray) else _pad_polygons(poly)
             place = np.concatenate([Rc.reshape(-1, 9), _camera_in_part(Rc, tc)], axis=1)
@@ -1605,6 +1613,17 @@ class Synthesizer:
             _put_padded(polys, m, poly)
             places[:, :, m] = place
         return polys, places
+
+    def _camera_rows(self, n):
+        """Every camera's rotation (n_cam n, 3, 3), translation (n_cam n, 3)
+        and projection (:class:`_CamStack`), each repeated n times."""
+        key = ("camera rows", n)
+        if key not in self._kernel_cache:
+            self._kernel_cache[key] = (
+                np.repeat(np.stack([cm.R for cm in self._cams]), n, axis=0),
+                np.repeat(np.stack([cm.t for cm in self._cams]), n, axis=0),
+                _CamStack([cm for cm in self._cams for _ in range(n)]))
+        return self._kernel_cache[key]
 
     def _prepare_base(self, base, person, moved):
         """Per camera: the coverage of everything that does not move

@@ -182,6 +182,7 @@ class StageEvaluator:
         for cols, _ in self.chart:
             self._additive[cols[cols >= 0]] = False
         self._scores: dict = {}
+        self._poses: dict = {}   # pose of each evaluated state (a parent's, later)
         self.evaluations = 0
 
     def pose_of(self, states) -> np.ndarray:
@@ -212,7 +213,7 @@ class StageEvaluator:
                                    self.units, self.chamfer)
         else:
             parent = np.asarray(parent, np.int64)
-            parent_pose = self.pose_of(parent)[0]
+            parent_pose = self._poses[parent.tobytes()]
             per_unit = np.repeat(self._scores[parent.tobytes()][None], len(children), axis=0)
             changed = np.argmax(np.abs(children - parent), axis=1)
             groups = self.param_unit[changed]
@@ -227,8 +228,9 @@ class StageEvaluator:
                     col = self.units.index(int(u))
                     per_unit[sel, col] = score_changed(views[int(u)], self.scene, self.person,
                                                        int(u), self.chamfer).total
-        for c, s in zip(children, per_unit):
+        for c, s, pose in zip(children, per_unit, hyp):
             self._scores[c.tobytes()] = s
+            self._poses[c.tobytes()] = pose
         return per_unit.sum(axis=1)
 
 
