@@ -22,6 +22,11 @@ def scene_distances(mx, my, offsets, sx, sy, threshold, out):
     outside the contour's bounding box grown by ``threshold`` are not
     looked at).
 
+    A hypothesis' points in row order (the synthesis gives them row-major)
+    are searched from the scene point's row outwards, up and down, until
+    the rows are farther than the nearest point found (the same minimum
+    as over all points); in another order, all are compared.
+
     ``mx, my`` (P,) int64: contour pixels, hypothesis after hypothesis
     (``offsets`` (N + 1,)); ``sx, sy`` (S,) int64: scene pixels; ``out``
     is filled with inf beforehand."""
@@ -32,25 +37,47 @@ def scene_distances(mx, my, offsets, sx, sy, threshold, out):
             continue
         x0 = x1 = mx[a]
         y0 = y1 = my[a]
+        rows = True
         for i in range(a + 1, b):
             x0 = min(x0, mx[i])
             x1 = max(x1, mx[i])
             y0 = min(y0, my[i])
             y1 = max(y1, my[i])
+            if my[i] < my[i - 1]:
+                rows = False
         for s in range(sx.size):
             px, py = sx[s], sy[s]
             if px < x0 - threshold or px > x1 + threshold or py < y0 - threshold \
                     or py > y1 + threshold:
                 continue
             best = np.int64(1) << 62
-            for i in range(a, b):
-                dx = px - mx[i]
-                dy = py - my[i]
-                d2 = dx * dx + dy * dy
-                if d2 < best:
-                    best = d2
-                    if best == 0:
+            if rows:
+                j = a + np.searchsorted(my[a:b], py)
+                for i in range(j, b):
+                    dy = my[i] - py
+                    if dy * dy >= best:
                         break
+                    dx = px - mx[i]
+                    d2 = dx * dx + dy * dy
+                    if d2 < best:
+                        best = d2
+                for i in range(j - 1, a - 1, -1):
+                    dy = py - my[i]
+                    if dy * dy >= best:
+                        break
+                    dx = px - mx[i]
+                    d2 = dx * dx + dy * dy
+                    if d2 < best:
+                        best = d2
+            else:
+                for i in range(a, b):
+                    dx = px - mx[i]
+                    dy = py - my[i]
+                    d2 = dx * dx + dy * dy
+                    if d2 < best:
+                        best = d2
+                        if best == 0:
+                            break
             d = np.sqrt(np.float32(best))
             if d <= threshold:
                 out[h, s] = d

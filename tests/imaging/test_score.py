@@ -64,11 +64,13 @@ def test_fast_path_equals_full_image_undirected_chamfer(scene_and_views, theta, 
     np.testing.assert_allclose(mean.total, scores.total / len(views))
 
 
+@pytest.mark.parametrize("rows", [False, True])
 @pytest.mark.parametrize("theta", [None, 3.0, 8.0, 7.5])
-def test_compiled_scene_term_bit_identical(theta):
+def test_compiled_scene_term_bit_identical(theta, rows):
     """The compiled DD̄(S, M) (``method="auto"`` with numba) gives the numpy
     paths' terms to the bit: hypotheses near and far from the scene, one
-    without contour pixels."""
+    without contour pixels; contour pixels in row-major order (the kernel's
+    row search, as the synthesis gives them) and not."""
     from hiatrack.imaging.distance import distance_map
     from hiatrack.imaging.score import compiled_scoring
 
@@ -81,6 +83,8 @@ def test_compiled_scene_term_bit_identical(theta):
     for k in range(9):
         p = np.unique(np.rint(ring + rng.normal(0, 2, 2) + (30 * (k == 4), 0)).astype(np.int32),
                       axis=0) if k != 6 else np.zeros((0, 2), np.int32)
+        if rows:
+            p = p[np.lexsort((p[:, 0], p[:, 1]))]
         pts.append(p)
         offsets.append(offsets[-1] + len(p))
     model, offsets = np.concatenate(pts), np.array(offsets)
@@ -126,3 +130,32 @@ def test_bad_arguments():
         score_changed([None], scene, 0, 1, method="kdtree")
     with pytest.raises(HiatrackError, match="views"):
         score_changed([], scene, 0, 1)
+
+
+def test_compiled_scene_distances_row_search_equals_brute_force():
+    """The kernel's row-by-row search over row-major contour pixels finds
+    the brute-force nearest distance (random clouds, thresholds, ties)."""
+    from hiatrack.imaging.score import _scene_distances_pairs, compiled_scoring
+
+    kern = compiled_scoring()
+    if kern is None:
+        pytest.skip("numba not available")
+    rng = np.random.default_rng(21)
+    for trial in range(60):
+        n_hyp = int(rng.integers(1, 5))
+        pts, offsets = [], [0]
+        for _ in range(n_hyp):
+            p = np.unique(rng.integers(0, int(rng.integers(2, 40)), (int(rng.integers(0, 30)), 2)),
+                          axis=0)
+            p = p[np.lexsort((p[:, 0], p[:, 1]))]
+            pts.append(p)
+            offsets.append(offsets[-1] + len(p))
+        model = np.concatenate(pts).astype(np.int64).reshape(-1, 2)
+        offsets = np.array(offsets, np.int64)
+        scene = rng.integers(-5, 45, (int(rng.integers(1, 40)), 2)).astype(np.int64)
+        theta = (None, 2.0, 5.5, 20.0)[trial % 4]
+        got = np.full((n_hyp, len(scene)), np.inf)
+        kern.scene_distances(model[:, 0].copy(), model[:, 1].copy(), offsets, scene[:, 0].copy(),
+                             scene[:, 1].copy(), np.inf if theta is None else theta, got)
+        want = _scene_distances_pairs(model, offsets, scene, theta)
+        np.testing.assert_array_equal(got, want)
