@@ -1159,9 +1159,26 @@ class Synthesizer:
 
         Returns
         -------
-        list of SynthView, one per camera (in camera order).
+        list of SynthView, one per camera (in camera order); their arrays
+        are read-only (the views of the last poses are kept and returned
+        again for the same poses: a tracker's stages often leave them).
         """
         poses = self._check_poses(poses)
+        key = poses.tobytes()
+        last = self._kernel_cache.get("last render")
+        if last is not None and last[0] == key:
+            return list(last[1])
+        views = self._render(poses)
+        for v in views:
+            v.labels.flags.writeable = False
+            v.part_boxes.flags.writeable = False
+            for person in v.contours:
+                for unit in person:
+                    unit.flags.writeable = False
+        self._kernel_cache["last render"] = (key, tuple(views))
+        return views
+
+    def _render(self, poses):
         R, c = self._kinematics(poses)
         views = [self._render_prepare(ci, cam, len(R), parts) for ci, (cam, parts)
                  in enumerate(zip(self._cams, self._rasterize_all(R, c)))]

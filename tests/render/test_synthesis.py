@@ -383,3 +383,22 @@ def test_part_behind_camera_is_not_drawn(model):
                          up=(1.0, 0, 0), size=(160, 120))
     view = Synthesizer(model, [cam]).render(pose)[0]
     assert view.labels.max() == 0
+
+
+def test_render_returns_the_kept_views_of_the_same_poses(model, rig):
+    """The views of the last poses are returned again (read-only) for the
+    same poses, and equal a fresh synthesizer's; other poses are drawn."""
+    synth = Synthesizer(model, rig.cameras)
+    poses = random_poses(model, np.random.default_rng(5), 2)
+    first = synth.render(poses[0])
+    again = synth.render(poses[0].copy())
+    assert all(a is b for a, b in zip(first, again))
+    assert not first[0].labels.flags.writeable
+    assert not first[0].contours[0][0].flags.writeable
+    other = synth.render(poses[1])
+    fresh = Synthesizer(model, rig.cameras).render(poses[1])
+    for v, w in zip(other, fresh):
+        np.testing.assert_array_equal(v.labels, w.labels)
+        for a, b in zip(v.contours[0], w.contours[0]):
+            np.testing.assert_array_equal(a, b)
+    assert any(not np.array_equal(v.labels, w.labels) for v, w in zip(first, other))
