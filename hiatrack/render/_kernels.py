@@ -23,7 +23,10 @@ numba cannot be imported (the numpy path then runs instead), so that
     their 4-neighbours, belong to two units (or people), every covering
     part's front surface is found by the safeguarded Newton
     method of :meth:`_Surface.front <hiatrack.render.synthesis._Surface.front>`
-    (same steps, same stopping rule) and the nearest shows;
+    (same steps, same stopping rule) and the nearest shows (where several
+    parts cover a pixel, those whose bounding box the ray enters beyond
+    the nearest surface already found are skipped: Newton's result is
+    never nearer than the box entry, so the same part shows);
   - contours: a pixel showing unit ``U`` is a contour pixel of ``U`` when a
     4-neighbour inside the image shows the background, or another unit
     whose surface there is farther
@@ -138,17 +141,22 @@ def _eval(s, px, py, pz, dx, dy, dz):
     return F + _pow(aZ, c), dF + c * _pow(aZ, c - 1.0) * _sign(Z) * dZ
 
 
-@numba.njit(cache=True, error_model="numpy")
-def _front(s, place, xn, yn):
-    """Depth (mm) of the first surface point along the ray of undistorted
-    normalized pixel ``(xn, yn)``: :meth:`_Surface.front` for one ray.
-
-    ``place`` holds the part -> camera rotation (row-major, 9) and the camera
-    centre in the part frame (3)."""
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _ray(place, xn, yn):
+    """The ray of undistorted normalized pixel ``(xn, yn)`` in a part's
+    frame (``place``: see :func:`_front`): origin ``ox, oy, oz`` and
+    direction ``dx, dy, dz`` (unit depth)."""
     ox, oy, oz = place[9], place[10], place[11]
     dx = place[0] * xn + place[3] * yn + place[6]
     dy = place[1] * xn + place[4] * yn + place[7]
     dz = place[2] * xn + place[5] * yn + place[8]
+    return ox, oy, oz, dx, dy, dz
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _box_entry(s, ox, oy, oz, dx, dy, dz):
+    """Depths ``z0, z1`` where the ray enters and leaves the part's
+    bounding box (``z1 <= z0``: it misses the box)."""
     z0 = -np.inf
     z1 = np.inf
     for o, d, h in ((ox, dx, s[S_HX]), (oy, dy, s[S_HY]), (oz, dz, s[S_HZ])):
@@ -160,6 +168,25 @@ def _front(s, place, xn, yn):
             lo_, hi_ = hi_, lo_
         z0 = max(z0, lo_)
         z1 = min(z1, hi_)
+    return z0, z1
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _front(s, place, xn, yn):
+    """Depth (mm) of the first surface point along the ray of undistorted
+    normalized pixel ``(xn, yn)``: :meth:`_Surface.front` for one ray.
+
+    ``place`` holds the part -> camera rotation (row-major, 9) and the camera
+    centre in the part frame (3)."""
+    ox, oy, oz, dx, dy, dz = _ray(place, xn, yn)
+    z0, z1 = _box_entry(s, ox, oy, oz, dx, dy, dz)
+    return _newton(s, ox, oy, oz, dx, dy, dz, z0, z1)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _newton(s, ox, oy, oz, dx, dy, dz, z0, z1):
+    """:func:`_front` from the box entry ``z0`` and exit ``z1``: never less
+    than ``z0`` (``z0`` itself when the ray misses the box)."""
     if not z1 > z0:
         return z0
     m = s[S_M]
@@ -292,6 +319,9 @@ def _one_view(poly, places, surfaces, group, same, want, W, H, xn, yn, rows, box
     zb = np.empty((Rw, Cw))
     xl = np.empty(H, np.float64)  # a part's rows may reach past the window
     xr = np.empty(H, np.float64)
+    entry = np.empty(P)                   # covering parts sorted by box entry
+    leave = np.empty(P)
+    cand = np.empty(P, np.int64)
     for p in range(P):
         y_lo, y_hi = rows[p, 0], rows[p, 1]
         if y_hi < y_lo:
@@ -327,11 +357,35 @@ def _one_view(poly, places, surfaces, group, same, want, W, H, xn, yn, rows, box
             f = (r + Y0 - 1) * W + (cc + X0 - 1)
             bits = pmask[r, cc]
             best, best_p = np.inf, lab[r, cc]
+            if (bits & (bits - 1)) == 0:          # one part
+                best_p = lab[r, cc]
+                z = _front(surfaces[best_p], places[best_p], xn[f], yn[f])
+                if z < best:
+                    best = z
+                zb[r, cc] = best
+                continue
+            # Several: the nearest box entries first; a part whose box the
+            # ray enters beyond the nearest surface found cannot show (its
+            # depth is at least its entry), ties to the lowest part index.
+            n = 0
             for p in range(P):
                 if (bits >> p) & 1:
-                    z = _front(surfaces[p], places[p], xn[f], yn[f])
-                    if z < best:
-                        best, best_p = z, p
+                    ox, oy, oz, dx, dy, dz = _ray(places[p], xn[f], yn[f])
+                    z0, z1 = _box_entry(surfaces[p], ox, oy, oz, dx, dy, dz)
+                    k = n
+                    while k > 0 and entry[k - 1] > z0:
+                        entry[k], leave[k], cand[k] = entry[k - 1], leave[k - 1], cand[k - 1]
+                        k -= 1
+                    entry[k], leave[k], cand[k] = z0, z1, p
+                    n += 1
+            for k in range(n):
+                if entry[k] > best:
+                    continue
+                p = cand[k]
+                ox, oy, oz, dx, dy, dz = _ray(places[p], xn[f], yn[f])
+                z = _newton(surfaces[p], ox, oy, oz, dx, dy, dz, entry[k], leave[k])
+                if z < best or (z == best and z < np.inf and p < best_p):
+                    best, best_p = z, p
             zb[r, cc] = best
             lab[r, cc] = best_p
     # Contours in row-major order.

@@ -153,3 +153,30 @@ def test_render_same_with_compiled_outlines(model, synth, monkeypatch):
                 differ += len(set(map(tuple, pa)) ^ set(map(tuple, pb)))
     assert pixels > 10_000
     assert differ <= 1e-4 * pixels
+
+
+def test_front_depth_is_never_nearer_than_the_box_entry(synth):
+    """What the z-buffer's skipping of parts rests on: the depth Newton's
+    method returns is at least where the ray enters the part's box (random
+    placements of every part, rays through and beside it)."""
+    kern = compiled_kernels()
+    surfaces, _ = synth._whole_static(1)
+    rng = np.random.default_rng(8)
+    checked = hits = 0
+    for s in surfaces:
+        for _ in range(40):
+            C = rng.normal(0, 1, 3)
+            C *= rng.uniform(300, 1500) / np.linalg.norm(C)
+            z_axis = -C / np.linalg.norm(C)                 # looking at the part
+            x_axis = np.cross(z_axis, rng.normal(0, 1, 3))
+            x_axis /= np.linalg.norm(x_axis)
+            R = np.stack([x_axis, np.cross(z_axis, x_axis), z_axis])   # part -> camera
+            place = np.concatenate([R.ravel(), C])
+            for xn, yn in rng.uniform(-0.3, 0.3, (20, 2)):
+                z = kern._front(s, place, xn, yn)
+                z0, _ = kern._box_entry(s, *kern._ray(place, xn, yn))
+                assert z >= z0
+                checked += 1
+                hits += z > z0
+    assert checked == len(surfaces) * 800
+    assert hits > 0.1 * checked
