@@ -691,13 +691,30 @@ def hull_polygons(shape, u, v, s, N, grid, Rc, tc, Kp, Dp, distorted, near):
     hulls = np.empty((B, cap + 1, 2))
     sizes = np.zeros(B, np.int64)
     g = np.empty((n_u, n_v))
+    # The surface's factors on the rings (u fixed) and meridians (v fixed),
+    # for the crossings found along them.
+    ring_cu = np.empty(n_u)
+    ring_su = np.empty(n_u)
+    for i in range(n_u):
+        ring_cu[i] = _spow(math.cos(u[i]), e1)
+        ring_su[i] = _spow(math.sin(u[i]), e1)
+    mer_cv = np.empty(n_v)
+    mer_sv = np.empty(n_v)
+    for j in range(n_v):
+        mer_cv[j] = _spow(math.cos(v[j]), e2)
+        mer_sv[j] = _spow(math.sin(v[j]), e2)
+    reach = 0.0                     # the grid's largest distance from the origin
+    for k in range(grid.shape[0]):
+        reach = max(reach, math.sqrt(grid[k, 0] ** 2 + grid[k, 1] ** 2 + grid[k, 2] ** 2))
     for b in range(B):
         R = Rc[b]
         t = tc[b]
         fx, fy, cx, cy = Kp[b, 0], Kp[b, 1], Kp[b, 2], Kp[b, 3]
         d = Dp[b]
         behind = False
-        for k in range(grid.shape[0]):
+        # No grid point can be nearer than near (1 mm spare for rounding).
+        far = t[2] - reach - 1.0 >= near
+        for k in range(0 if far else grid.shape[0]):
             Z = R[2, 0] * grid[k, 0] + R[2, 1] * grid[k, 1] + R[2, 2] * grid[k, 2] + t[2]
             if Z < near:
                 behind = True
@@ -720,18 +737,21 @@ def hull_polygons(shape, u, v, s, N, grid, Rc, tc, Kp, Dp, distorted, near):
                         g0, g1 = g[i, j], g[i, jn]
                         if (g0 > 0) == (g1 > 0):
                             continue
-                        uu, vv = u[i], v[j] + g0 / (g0 - g1) * dv
+                        vv = v[j] + g0 / (g0 - g1) * dv
+                        cu, su = ring_cu[i], ring_su[i]
+                        cv, sv = _spow(math.cos(vv), e2), _spow(math.sin(vv), e2)
                     else:
                         if i == n_u - 1:
                             continue
                         g0, g1 = g[i, j], g[i + 1, j]
                         if (g0 > 0) == (g1 > 0):
                             continue
-                        uu, vv = u[i] + g0 / (g0 - g1) * du, v[j]
-                    cu = _spow(math.cos(uu), e1)
-                    pz = a * a3 * _spow(math.sin(uu), e1)
-                    ex = a * a1 * cu * _spow(math.cos(vv), e2)
-                    ey = a * a2 * cu * _spow(math.sin(vv), e2)
+                        uu = u[i] + g0 / (g0 - g1) * du
+                        cu, su = _spow(math.cos(uu), e1), _spow(math.sin(uu), e1)
+                        cv, sv = mer_cv[j], mer_sv[j]
+                    pz = a * a3 * su
+                    ex = a * a1 * cu * cv
+                    ey = a * a2 * cu * sv
                     zr = pz / (a * a3)
                     px = (t1 * zr + 1.0) * ex
                     py = (t2 * zr + 1.0) * ey
