@@ -261,13 +261,17 @@ class BodyModel:
         """Shapes in :data:`PART_NAMES` order."""
         return tuple(self.part_shape(p) for p in PART_NAMES)
 
-    def forward_kinematics(self, poses: np.ndarray) -> Kinematics:
+    def forward_kinematics(self, poses: np.ndarray, *, limbs=None) -> Kinematics:
         """Part transforms and joint positions of poses (eq. 3.1–3.4).
 
         Parameters
         ----------
         poses : (*, 22) float
             FORMATS.md pose vectors: mm and degrees.
+        limbs : sequence of int, optional, keyword-only
+            Only these limbs (0 left arm, 1 right arm, 2 left leg, 3 right
+            leg: unit index - 1) besides the torso and head; the others'
+            parts and joints are NaN. Default all.
 
         Returns
         -------
@@ -277,6 +281,7 @@ class BodyModel:
         poses = np.asarray(poses, dtype=np.float64)
         if poses.shape[-1:] != (N_POSE,):
             raise ValueError(f"poses must have shape (*, {N_POSE}), got {poses.shape}")
+        only = None if limbs is None else {int(n) for n in limbs}
         sk = self.skeleton
         batch = poses.shape[:-1]
         root = poses[..., 0:3]
@@ -306,7 +311,13 @@ class BodyModel:
             (14, sk.hip, sk.upper_leg_length, sk.lower_leg_length, False, False, 7, 9),
             (18, sk.hip, sk.upper_leg_length, sk.lower_leg_length, True, False, 9, 12),
         )
-        for i, offset, l_upper, l_lower, right, forward, part, joint in limbs:
+        if only is not None:
+            rotations[..., 3:, :, :] = np.nan
+            centers[..., 3:, :] = np.nan
+            joints[..., 3:, :] = np.nan
+        for n, (i, offset, l_upper, l_lower, right, forward, part, joint) in enumerate(limbs):
+            if only is not None and n not in only:
+                continue
             base = _MIRROR @ offset if right else offset
             top = at(base)
             R_upper = R_t @ limb_rotation(poses[..., i], poses[..., i + 1], poses[..., i + 2],

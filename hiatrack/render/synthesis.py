@@ -1516,7 +1516,8 @@ class Synthesizer:
         K = len(base)
         B, P = len(hyp), K * N_PARTS
         R, c = self._kinematics(base)
-        kin = self._model(person).forward_kinematics(hyp)
+        # A limb's hypotheses move only that limb's parts.
+        kin = self._model(person).forward_kinematics(hyp, limbs=None if unit == 0 else (unit - 1,))
         mv = np.array([person * N_PARTS + k for k in moved])
         still = np.setdiff1d(np.arange(P), mv)
         m_polys, m_places = self._whole_inputs(kin.rotations[:, list(moved)],

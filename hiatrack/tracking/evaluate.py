@@ -171,7 +171,6 @@ class StageEvaluator:
         self.scene = scene
         self.poses = np.array(poses, np.float64)
         self.person = int(person)
-        self.origin = self.poses[person].copy()
         self.index = stage.indices
         self.steps = np.asarray(steps, np.float64)
         self.units = stage.units
@@ -181,15 +180,37 @@ class StageEvaluator:
         self._additive = np.ones(len(self.index), bool)
         for cols, _ in self.chart:
             self._additive[cols[cols >= 0]] = False
-        self._scores: dict = {}
-        self._poses: dict = {}   # pose of each evaluated state (a parent's, later)
+        self.origin = self.poses[person]
         self.evaluations = 0
+
+    @property
+    def origin(self) -> np.ndarray:
+        """(22,) the pose of state 0; setting it forgets every state's pose
+        and score."""
+        return self._origin
+
+    @origin.setter
+    def origin(self, pose):
+        self._origin = np.array(pose, np.float64)
+        self._scores: dict = {}
+        self._poses: dict = {}   # pose of each state asked for
 
     def pose_of(self, states) -> np.ndarray:
         """(M, 22) poses of lattice states (M, P): chart joints turned
         locally (:func:`step_locally`), other parameters moved by
-        ``k η``, negative elevations folded (:func:`canonical_angles`)."""
-        states = np.atleast_2d(states)
+        ``k η``, negative elevations folded (:func:`canonical_angles`).
+        Each state's pose is kept (the search asks for it when it checks
+        the limits, evaluates and expands the state; rows do not depend on
+        their batch)."""
+        states = np.atleast_2d(np.asarray(states, np.int64))
+        keys = [s.tobytes() for s in states]
+        todo = [i for i, k in enumerate(keys) if k not in self._poses]
+        if todo:
+            for i, pose in zip(todo, self._poses_of(states[todo])):
+                self._poses[keys[i]] = pose
+        return np.stack([self._poses[k] for k in keys])
+
+    def _poses_of(self, states) -> np.ndarray:
         offsets = states * self.steps
         if self.chart:
             out = step_locally(self.origin, offsets, self.chart)
@@ -213,7 +234,7 @@ class StageEvaluator:
                                    self.units, self.chamfer)
         else:
             parent = np.asarray(parent, np.int64)
-            parent_pose = self._poses[parent.tobytes()]
+            parent_pose = self.pose_of(parent)[0]
             per_unit = np.repeat(self._scores[parent.tobytes()][None], len(children), axis=0)
             changed = np.argmax(np.abs(children - parent), axis=1)
             groups = self.param_unit[changed]
@@ -228,9 +249,8 @@ class StageEvaluator:
                     col = self.units.index(int(u))
                     per_unit[sel, col] = score_changed(views[int(u)], self.scene, self.person,
                                                        int(u), self.chamfer).total
-        for c, s, pose in zip(children, per_unit, hyp):
+        for c, s in zip(children, per_unit):
             self._scores[c.tobytes()] = s
-            self._poses[c.tobytes()] = pose
         return per_unit.sum(axis=1)
 
 

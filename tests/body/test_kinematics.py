@@ -578,3 +578,19 @@ def test_projected_joints_agree_with_opencv():
             assert np.all(camera.world_to_camera(joints)[:, 2] > 0)
     # the batch shape is kept
     assert rig.cameras[0].project(MODEL.joints(poses)).shape == (30, 15, 2)
+
+
+@pytest.mark.parametrize("limb", [0, 1, 2, 3])
+def test_kinematics_of_one_limb_equal_the_full(limb):
+    """``limbs=`` computes the torso, head and the limbs asked for exactly
+    as the full kinematics does (to the bit), the other limbs NaN."""
+    poses = random_poses(np.random.default_rng(limb), 7)
+    full = MODEL.forward_kinematics(poses)
+    part = MODEL.forward_kinematics(poses, limbs=(limb,))
+    keep = [0, 1, 2, 3 + 2 * limb, 4 + 2 * limb]
+    np.testing.assert_array_equal(part.rotations[:, keep], full.rotations[:, keep])
+    np.testing.assert_array_equal(part.centers[:, keep], full.centers[:, keep])
+    others = [k for k in range(11) if k not in keep]
+    assert np.isnan(part.rotations[:, others]).all() and np.isnan(part.centers[:, others]).all()
+    joints = [0, 1, 2, 3 + 3 * limb, 4 + 3 * limb, 5 + 3 * limb]
+    np.testing.assert_array_equal(part.joints[:, joints], full.joints[:, joints])

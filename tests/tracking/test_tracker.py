@@ -119,3 +119,23 @@ def test_a_rebootstrap_keeps_the_facing_of_the_lost_fit(rec, monkeypatch):
     refined.clear()
     pose, _, _ = tracker.bootstrap(images, bgs, truth[None], 0)  # no prior: every facing
     assert facing_angle_deg(pose, truth) < 1e-6
+
+
+def test_stage_poses_kept_equal_fresh_ones_and_follow_the_origin(rec, tracker):
+    """A state's pose from the evaluator's memory equals the pose computed
+    alone or in another batch; a new origin forgets them."""
+    stage = DEFAULT_STAGES[1]
+    steps = np.full(len(stage.parameters), 5.0)
+    poses = rec.poses[2].copy()
+    ev = StageEvaluator(tracker.synth, None, poses, 0, stage, steps, tracker.config.chamfer)
+    states = np.random.default_rng(2).integers(-3, 4, (30, len(steps)))
+    batch = ev.pose_of(states)
+    fresh = StageEvaluator(tracker.synth, None, poses, 0, stage, steps, tracker.config.chamfer)
+    for i in (0, 7, 29):
+        np.testing.assert_array_equal(fresh.pose_of(states[i]), batch[i:i + 1])
+    np.testing.assert_array_equal(ev.pose_of(states[::-1]), batch[::-1])
+    moved = ev.origin.copy()
+    moved[POSE_INDEX["root_x"]] += 10.0
+    ev.origin = moved
+    np.testing.assert_allclose(ev.pose_of(states)[:, POSE_INDEX["root_x"]],
+                               batch[:, POSE_INDEX["root_x"]] + 10.0)
