@@ -317,21 +317,19 @@ def _one_view(poly, places, surfaces, group, same, want, W, H, xn, yn, rows, box
     lab = np.full((Rw, Cw), -1, np.int8)
     # Depths are set (and read) only where two groups meet.
     zb = np.empty((Rw, Cw))
-    xl = np.empty(H, np.float64)  # a part's rows may reach past the window
-    xr = np.empty(H, np.float64)
+    xl = np.empty(Rw, np.float64)  # spans of a part's rows in the window
+    xr = np.empty(Rw, np.float64)
     entry = np.empty(P)                   # covering parts sorted by box entry
     leave = np.empty(P)
     cand = np.empty(P, np.int64)
     for p in range(P):
-        y_lo, y_hi = rows[p, 0], rows[p, 1]
+        y_lo, y_hi = max(rows[p, 0], Y0), min(rows[p, 1], Y1)   # the window's rows
         if y_hi < y_lo:
             continue
         n_rows = y_hi - y_lo + 1
         _spans(poly[p], poly.shape[1], y_lo, n_rows, W, H, xl, xr)
         pb = np.int64(1) << p
         for i in range(n_rows):
-            if y_lo + i < Y0 or y_lo + i > Y1:
-                continue
             cl = max(math.ceil(min(max(xl[i], -1.0), float(W))), 0.0, float(X0))
             cr = min(math.floor(min(max(xr[i], -1.0), float(W))), W - 1.0, float(X1))
             if cr < cl:
