@@ -76,7 +76,7 @@ def main(argv=None) -> int:
         synth = Synthesizer(model, rig.cameras)
         n_cam = len(rig)
         synth.render(base)
-        best, _ = _best(lambda s=synth: s.render(base), args.repeat)
+        best, _ = _best(lambda s=synth: s.render(base, reuse=False), args.repeat)
         print(f"{size[0]}x{size[1]:<4} {'render (full body)':>34} {best * 1e3:9.2f} "
               f"{n_cam / best:9.0f}")
         for name, b, h in (("", base, hyp), (", hanging", hanging, hyp_hanging)):

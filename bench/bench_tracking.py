@@ -39,7 +39,7 @@ def plain_seconds_per_hypothesis(tracker, scene, poses, n=12) -> float:
     for _ in range(n):
         hyp = poses.copy()
         hyp[0, stage.indices] += rng.integers(-3, 4, len(stage.indices)) * 5.0
-        views = tracker.synth.render(hyp)
+        views = tracker.synth.render(hyp, reuse=False)
         for c, v in enumerate(views):
             for u in stage.units:
                 undirected_chamfer(v.contours[0][u], scene.points[c][0][u], scene.shapes[c],

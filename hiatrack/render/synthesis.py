@@ -1149,24 +1149,27 @@ class Synthesizer:
         return self._surface(person, part).before(place, h, D, flat, self._rays[ci])
 
     # -- full views ------------------------------------------------------
-    def render(self, poses) -> list[SynthView]:
+    def render(self, poses, *, reuse: bool = True) -> list[SynthView]:
         """Synthesize every camera's view of K people.
 
         Parameters
         ----------
         poses : (K, 22) or (22,) float
             One pose per person (mm, degrees).
+        reuse : bool, keyword-only
+            Return the views of the last poses again when they are the same
+            (a tracker's stages often leave the poses); False draws anew
+            (benchmarks).
 
         Returns
         -------
         list of SynthView, one per camera (in camera order); their arrays
-        are read-only (the views of the last poses are kept and returned
-        again for the same poses: a tracker's stages often leave them).
+        are read-only.
         """
         poses = self._check_poses(poses)
         key = poses.tobytes()
         last = self._kernel_cache.get("last render")
-        if last is not None and last[0] == key:
+        if reuse and last is not None and last[0] == key:
             return list(last[1])
         views = self._render(poses)
         for v in views:

@@ -393,6 +393,10 @@ def test_render_returns_the_kept_views_of_the_same_poses(model, rig):
     first = synth.render(poses[0])
     again = synth.render(poses[0].copy())
     assert all(a is b for a, b in zip(first, again))
+    anew = synth.render(poses[0], reuse=False)
+    assert all(a is not b for a, b in zip(first, anew))
+    for v, w in zip(first, anew):
+        np.testing.assert_array_equal(v.labels, w.labels)
     assert not first[0].labels.flags.writeable
     assert not first[0].contours[0][0].flags.writeable
     other = synth.render(poses[1])
