@@ -778,3 +778,40 @@ def hull_polygons(shape, u, v, s, N, grid, Rc, tc, Kp, Dp, distorted, near):
         out[b, :n] = hulls[b, :n]
         out[b, n:] = hulls[b, n - 1]
     return out
+
+
+@numba.njit(cache=True, error_model="numpy")
+def camera_placements(R_cam, t_cam, R, c):
+    """Part -> camera transforms of part instances in every camera, and
+    their placements: :func:`~hiatrack.render.synthesis._compose_rows` and
+    :func:`~hiatrack.render.synthesis._camera_in_part` (the same
+    operations) over cameras ``R_cam`` (C, 3, 3), ``t_cam`` (C, 3) and
+    part -> world transforms ``R`` (N, 3, 3), ``c`` (N, 3).
+
+    Returns
+    -------
+    Rc, tc : (C N, 3, 3), (C N, 3) float64
+        Camera-major (camera 0's N instances first).
+    places : (C N, 12) float64
+        ``Rc`` row-major and the camera centre in the part frame.
+    """
+    C, N = R_cam.shape[0], R.shape[0]
+    Rc = np.empty((C * N, 3, 3))
+    tc = np.empty((C * N, 3))
+    places = np.empty((C * N, 12))
+    for k in range(C):
+        A = R_cam[k]
+        for n in range(N):
+            m = k * N + n
+            B = R[n]
+            for i in range(3):
+                for j in range(3):
+                    Rc[m, i, j] = A[i, 0] * B[0, j] + A[i, 1] * B[1, j] + A[i, 2] * B[2, j]
+                tc[m, i] = (A[i, 0] * c[n, 0] + A[i, 1] * c[n, 1] + A[i, 2] * c[n, 2]) + t_cam[k, i]
+            for i in range(3):
+                for j in range(3):
+                    places[m, 3 * i + j] = Rc[m, i, j]
+            for i in range(3):
+                places[m, 9 + i] = -(Rc[m, 0, i] * tc[m, 0] + Rc[m, 1, i] * tc[m, 1]
+                                     + Rc[m, 2, i] * tc[m, 2])
+    return Rc, tc, places

@@ -1556,6 +1556,11 @@ class Synthesizer:
             ends = np.cumsum(counts.sum(axis=1))
             for j, ci in enumerate(cams):
                 mine = pts[ends[j] - counts[j].sum():ends[j]]
+                if len(units) == 1:   # only that unit's points were drawn
+                    offsets = np.concatenate([[0], np.cumsum(counts[j])]).astype(np.int64)
+                    out[units[0]].append(ChangedView(self._cams[ci].name, (W, H),
+                                                     np.ascontiguousarray(mine[:, :2]), offsets))
+                    continue
                 owner = np.repeat(np.arange(B), counts[j])
                 for u in units:
                     sel = mine[:, 2] == person * N_UNITS + u
@@ -1607,24 +1612,26 @@ class Synthesizer:
         """Polygons (n_cam, B, M, V, 2) and placements (n_cam, B, M, 12) of
         part instances: global parts ``parts`` (M,) (``person * 11 + part``)
         with part -> world transforms R (B, M, 3, 3), c (B, M, 3); the
-        outlines of all instances of a shape computed together."""
+        outlines of all instances of a shape computed together (compiled
+        kernels only)."""
         B, M = R.shape[:2]
         n_cam = len(self._cams)
         jobs = {}
         for j, g in enumerate(parts):
             outline = self._outline(int(g) // N_PARTS, int(g) % N_PARTS)
             jobs.setdefault(id(outline), (outline, []))[1].append(j)
+        kern = compiled_kernels()
+        R_cam, t_cam, _ = self._camera_rows(1)
         results = []
         for outline, members in jobs.values():
             m = np.array(members)
             n = B * len(m)
-            Ri = np.broadcast_to(R[:, m], (n_cam, B, len(m), 3, 3)).reshape(-1, 3, 3)
-            ci = np.broadcast_to(c[:, m], (n_cam, B, len(m), 3)).reshape(-1, 3)
-            R_cam, t_cam, cams = self._camera_rows(n)
-            Rc, tc = _compose_rows(R_cam, t_cam, Ri, ci)
-            poly = outline.polygons(Rc, tc, cams)
+            # _compose_rows and _camera_in_part of every camera and instance
+            Rc, tc, place = kern.camera_placements(R_cam, t_cam,
+                                                   np.ascontiguousarray(R[:, m].reshape(-1, 3, 3)),
+                                                   np.ascontiguousarray(c[:, m].reshape(-1, 3)))
+            poly = outline.polygons(Rc, tc, self._camera_rows(n)[2])
             poly = poly if isinstance(poly, np.ndarray) else _pad_polygons(poly)
-            place = np.concatenate([Rc.reshape(-1, 9), _camera_in_part(Rc, tc)], axis=1)
             results.append((m, poly.reshape(n_cam, B, len(m), -1, 2),
                             place.reshape(n_cam, B, len(m), 12)))
         V = max(r[1].shape[3] for r in results)

@@ -180,3 +180,22 @@ def test_front_depth_is_never_nearer_than_the_box_entry(synth):
                 hits += z > z0
     assert checked == len(surfaces) * 800
     assert hits > 0.1 * checked
+
+
+def test_camera_placements_equal_numpy(synth):
+    """The compiled part -> camera transforms and placements equal
+    ``_compose_rows`` and ``_camera_in_part`` to the bit."""
+    kern = compiled_kernels()
+    rng = np.random.default_rng(4)
+    R = rodrigues_to_matrix(rng.normal(0, 1.5, (9, 3)))
+    c = rng.normal(0, 500, (9, 3))
+    R_cam, t_cam, _ = synth._camera_rows(1)
+    Rc, tc, places = kern.camera_placements(R_cam, t_cam, R, c)
+    n_cam = len(R_cam)
+    want_R, want_t = synthesis._compose_rows(np.repeat(R_cam, 9, axis=0),
+                                             np.repeat(t_cam, 9, axis=0),
+                                             np.tile(R, (n_cam, 1, 1)), np.tile(c, (n_cam, 1)))
+    np.testing.assert_array_equal(Rc, want_R)
+    np.testing.assert_array_equal(tc, want_t)
+    np.testing.assert_array_equal(places[:, :9], want_R.reshape(-1, 9))
+    np.testing.assert_array_equal(places[:, 9:], synthesis._camera_in_part(want_R, want_t))
