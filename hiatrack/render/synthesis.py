@@ -1621,7 +1621,7 @@ class Synthesizer:
             outline = self._outline(int(g) // N_PARTS, int(g) % N_PARTS)
             jobs.setdefault(id(outline), (outline, []))[1].append(j)
         kern = compiled_kernels()
-        R_cam, t_cam, _ = self._camera_rows(1)
+        R_cam, t_cam = self._camera_stack()
         results = []
         for outline, members in jobs.values():
             m = np.array(members)
@@ -1630,7 +1630,7 @@ class Synthesizer:
             Rc, tc, place = kern.camera_placements(R_cam, t_cam,
                                                    np.ascontiguousarray(R[:, m].reshape(-1, 3, 3)),
                                                    np.ascontiguousarray(c[:, m].reshape(-1, 3)))
-            poly = outline.polygons(Rc, tc, self._camera_rows(n)[2])
+            poly = outline.polygons(Rc, tc, self._projections(n))
             poly = poly if isinstance(poly, np.ndarray) else _pad_polygons(poly)
             results.append((m, poly.reshape(n_cam, B, len(m), -1, 2),
                             place.reshape(n_cam, B, len(m), 12)))
@@ -1642,15 +1642,18 @@ class Synthesizer:
             places[:, :, m] = place
         return polys, places
 
-    def _camera_rows(self, n):
-        """Every camera's rotation (n_cam n, 3, 3), translation (n_cam n, 3)
-        and projection (:class:`_CamStack`), each repeated n times."""
+    def _camera_stack(self):
+        """Every camera's rotation (n_cam, 3, 3) and translation (n_cam, 3)."""
+        if "cameras" not in self._kernel_cache:
+            self._kernel_cache["cameras"] = (np.stack([cm.R for cm in self._cams]),
+                                             np.stack([cm.t for cm in self._cams]))
+        return self._kernel_cache["cameras"]
+
+    def _projections(self, n) -> _CamStack:
+        """Every camera's projection repeated n times (n_cam n rows)."""
         key = ("camera rows", n)
         if key not in self._kernel_cache:
-            self._kernel_cache[key] = (
-                np.repeat(np.stack([cm.R for cm in self._cams]), n, axis=0),
-                np.repeat(np.stack([cm.t for cm in self._cams]), n, axis=0),
-                _CamStack([cm for cm in self._cams for _ in range(n)]))
+            self._kernel_cache[key] = _CamStack([cm for cm in self._cams for _ in range(n)])
         return self._kernel_cache[key]
 
     def _prepare_base(self, base, person, moved):

@@ -189,7 +189,7 @@ def test_camera_placements_equal_numpy(synth):
     rng = np.random.default_rng(4)
     R = rodrigues_to_matrix(rng.normal(0, 1.5, (9, 3)))
     c = rng.normal(0, 500, (9, 3))
-    R_cam, t_cam, _ = synth._camera_rows(1)
+    R_cam, t_cam = synth._camera_stack()
     Rc, tc, places = kern.camera_placements(R_cam, t_cam, R, c)
     n_cam = len(R_cam)
     want_R, want_t = synthesis._compose_rows(np.repeat(R_cam, 9, axis=0),
