@@ -282,6 +282,8 @@ class BodyModel:
         if poses.shape[-1:] != (N_POSE,):
             raise ValueError(f"poses must have shape (*, {N_POSE}), got {poses.shape}")
         only = None if limbs is None else {int(n) for n in limbs}
+        if only is not None and not only <= {0, 1, 2, 3}:
+            raise ValueError(f"limbs must be among 0..3, got {sorted(only)}")
         sk = self.skeleton
         batch = poses.shape[:-1]
         root = poses[..., 0:3]
