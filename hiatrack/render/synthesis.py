@@ -1085,8 +1085,12 @@ class Synthesizer:
         return poses
 
     def _kinematics(self, poses):
-        """Rotations (K, 11, 3, 3), centres (K, 11, 3); each person's kept
-        for the last ``_KEPT_KINEMATICS`` poses (a search's bases repeat)."""
+        """Rotations (K, 11, 3, 3), centres (K, 11, 3), read-only; each
+        person's kept for the last ``_KEPT_KINEMATICS`` poses, and the last
+        call's result (a search's bases repeat)."""
+        last = self._kernel_cache.get("last kinematics")
+        if last is not None and last[0] == poses.tobytes():
+            return last[1]
         kept = self._kernel_cache.setdefault("kinematics", {})
         Rs, cs = [], []
         for i, pose in enumerate(poses):
@@ -1100,7 +1104,11 @@ class Synthesizer:
                 kept[key] = got
             Rs.append(got[0])
             cs.append(got[1])
-        return np.stack(Rs), np.stack(cs)
+        out = (np.stack(Rs), np.stack(cs))
+        for a in out:
+            a.flags.writeable = False
+        self._kernel_cache["last kinematics"] = (poses.tobytes(), out)
+        return out
 
     def _part(self, person, part, R, c, cam):
         """Polygons (B, V, 2) and placements of one part for part -> world
@@ -1522,7 +1530,7 @@ class Synthesizer:
         # A limb's hypotheses move only that limb's parts.
         kin = self._model(person).forward_kinematics(hyp, limbs=None if unit == 0 else (unit - 1,))
         mv = np.array([person * N_PARTS + k for k in moved])
-        still = np.setdiff1d(np.arange(P), mv)
+        still = np.array([g for g in range(P) if g not in set(mv.tolist())], np.int64)
         m_polys, m_places = self._whole_inputs(kin.rotations[:, list(moved)],
                                                kin.centers[:, list(moved)], mv)
         V = m_polys.shape[3]
