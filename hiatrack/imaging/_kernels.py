@@ -12,6 +12,22 @@ import numba
 import numpy as np
 
 
+@numba.njit(cache=True, inline="always")
+def _nearest_along(mx, my, start, stop, step, px, py, best):
+    """The smallest squared distance from ``(px, py)`` to the points
+    ``start, start + step, ..`` (before ``stop``) of a row-ordered run, or
+    ``best`` if smaller; stops at the first row at least that far."""
+    for i in range(start, stop, step):
+        dy = my[i] - py
+        if dy * dy >= best:
+            break
+        dx = px - mx[i]
+        d2 = dx * dx + dy * dy
+        if d2 < best:
+            best = d2
+    return best
+
+
 @numba.njit(cache=True)
 def scene_distances(mx, my, offsets, sx, sy, threshold, out):
     """Fill ``out`` (N, S) with the distance of every scene point to each
@@ -53,22 +69,8 @@ def scene_distances(mx, my, offsets, sx, sy, threshold, out):
             best = np.int64(1) << 62
             if rows:
                 j = a + np.searchsorted(my[a:b], py)
-                for i in range(j, b):
-                    dy = my[i] - py
-                    if dy * dy >= best:
-                        break
-                    dx = px - mx[i]
-                    d2 = dx * dx + dy * dy
-                    if d2 < best:
-                        best = d2
-                for i in range(j - 1, a - 1, -1):
-                    dy = py - my[i]
-                    if dy * dy >= best:
-                        break
-                    dx = px - mx[i]
-                    d2 = dx * dx + dy * dy
-                    if d2 < best:
-                        best = d2
+                best = _nearest_along(mx, my, j, b, 1, px, py, best)           # down
+                best = _nearest_along(mx, my, j - 1, a - 1, -1, px, py, best)  # up
             else:
                 for i in range(a, b):
                     dx = px - mx[i]

@@ -25,6 +25,7 @@ are ``(N, 2)`` ``(x, y)`` integer pixel coordinates.
 
 from __future__ import annotations
 
+import collections
 import functools
 
 import numpy as np
@@ -103,8 +104,6 @@ class MapCache:
     """
 
     def __init__(self, max_bytes: int = 64 << 20):
-        import collections
-
         self.max_bytes = int(max_bytes)
         self._maps = collections.OrderedDict()
         self._bytes = 0

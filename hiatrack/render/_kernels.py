@@ -322,6 +322,7 @@ def _one_view(poly, places, surfaces, group, same, want, W, H, xn, yn, rows, box
     entry = np.empty(P)                   # covering parts sorted by box entry
     leave = np.empty(P)
     cand = np.empty(P, np.int64)
+    ray = np.empty((P, 6))                # each covering part's ray in its frame
     for p in range(P):
         y_lo, y_hi = max(rows[p, 0], Y0), min(rows[p, 1], Y1)   # the window's rows
         if y_hi < y_lo:
@@ -356,7 +357,6 @@ def _one_view(poly, places, surfaces, group, same, want, W, H, xn, yn, rows, box
             bits = pmask[r, cc]
             best, best_p = np.inf, lab[r, cc]
             if (bits & (bits - 1)) == 0:          # one part
-                best_p = lab[r, cc]
                 z = _front(surfaces[best_p], places[best_p], xn[f], yn[f])
                 if z < best:
                     best = z
@@ -369,6 +369,8 @@ def _one_view(poly, places, surfaces, group, same, want, W, H, xn, yn, rows, box
             for p in range(P):
                 if (bits >> p) & 1:
                     ox, oy, oz, dx, dy, dz = _ray(places[p], xn[f], yn[f])
+                    ray[p, 0], ray[p, 1], ray[p, 2] = ox, oy, oz
+                    ray[p, 3], ray[p, 4], ray[p, 5] = dx, dy, dz
                     z0, z1 = _box_entry(surfaces[p], ox, oy, oz, dx, dy, dz)
                     k = n
                     while k > 0 and entry[k - 1] > z0:
@@ -380,8 +382,8 @@ def _one_view(poly, places, surfaces, group, same, want, W, H, xn, yn, rows, box
                 if entry[k] > best:
                     continue
                 p = cand[k]
-                ox, oy, oz, dx, dy, dz = _ray(places[p], xn[f], yn[f])
-                z = _newton(surfaces[p], ox, oy, oz, dx, dy, dz, entry[k], leave[k])
+                z = _newton(surfaces[p], ray[p, 0], ray[p, 1], ray[p, 2], ray[p, 3], ray[p, 4],
+                            ray[p, 5], entry[k], leave[k])
                 if z < best or (z == best and z < np.inf and p < best_p):
                     best, best_p = z, p
             zb[r, cc] = best

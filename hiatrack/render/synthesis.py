@@ -1058,7 +1058,7 @@ class Synthesizer:
             xy = camera.pixels_to_normalized(np.stack([xs, ys], axis=1).astype(np.float64))
             self._rays.append((np.ascontiguousarray(xy[:, 0]), np.ascontiguousarray(xy[:, 1])))
         self._base_cache: dict = {}
-        self._kernel_cache: dict = {}       # render_whole's constant inputs
+        self._kernel_cache: dict = {}       # constant inputs, kept kinematics and views
         self._raster_cache: dict = {}
 
     # -- helpers ---------------------------------------------------------
@@ -1530,7 +1530,8 @@ class Synthesizer:
         # A limb's hypotheses move only that limb's parts.
         kin = self._model(person).forward_kinematics(hyp, limbs=None if unit == 0 else (unit - 1,))
         mv = np.array([person * N_PARTS + k for k in moved])
-        still = np.array([g for g in range(P) if g not in set(mv.tolist())], np.int64)
+        moving = set(mv.tolist())
+        still = np.array([g for g in range(P) if g not in moving], np.int64)
         m_polys, m_places = self._whole_inputs(kin.rotations[:, list(moved)],
                                                kin.centers[:, list(moved)], mv)
         V = m_polys.shape[3]
