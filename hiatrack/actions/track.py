@@ -237,6 +237,7 @@ def run_track(recording, model_path, out, *, calibration=None, config=None, n_pe
     history = [[] for _ in range(n_people)]
     scores = [[] for _ in range(n_people)]
     overlaps = [[] for _ in range(n_people)]  # silhouette overlaps (lost test)
+    done = None                               # the track resumed
     if resume and out.exists():
         done = read_track(out)
         if done.n_humans != n_people:
@@ -256,7 +257,7 @@ def run_track(recording, model_path, out, *, calibration=None, config=None, n_pe
         log.warning(backgrounds.message())
     bgs = [backgrounds.images[n] for n in layout.rig.names]
     tracker = Tracker(model, layout.rig.cameras, config, n_people=n_people)
-    if resume and history[0]:
+    if done is not None and len(done.frames):
         overlaps = _recent_overlaps(tracker, layout, bgs, done, config.lost.window,
                                     skip_bad_frames)
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hiatrack.body.pose import N_POSE, POSE_INDEX, POSE_NAMES, UNIT_NAMES
+from hiatrack.body.pose import N_PARTS, N_POSE, POSE_INDEX, POSE_NAMES, UNIT_NAMES
 from hiatrack.imaging.score import score_changed
 from hiatrack.tracking.config import unit_of_parameter
 
@@ -295,7 +295,7 @@ def silhouette_overlap(views, masks, n_people: int) -> np.ndarray:
     seen = np.zeros(n_people)
     for view, mask in zip(views, masks):
         mask = np.asarray(mask, bool)
-        person = np.where(view.labels > 0, (view.labels.astype(np.int64) - 1) // 11, -1)
+        person = np.where(view.labels > 0, (view.labels.astype(np.int64) - 1) // N_PARTS, -1)
         unexplained = mask & (person < 0)
         if n_people > 1:
             dist = np.stack([cv2.distanceTransform((person != k).astype(np.uint8), cv2.DIST_L2, 3)
