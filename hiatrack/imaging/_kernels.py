@@ -1,5 +1,6 @@
-"""Compiled (numba) scoring kernel: ``DD̄(S, M)``'s distances for a batch
-of hypotheses (:func:`hiatrack.imaging.score.camera_terms`).
+"""Compiled (numba) scoring kernels: ``DD̄(S, M)``'s distances for a batch
+of hypotheses, and both terms of eq. 3.10 in one call
+(:func:`hiatrack.imaging.score.camera_terms`).
 
 This module imports numba at its top: import it only through
 :func:`hiatrack.imaging.score.compiled_scoring`, which returns None when
@@ -118,6 +119,42 @@ def robust_means(dd, offsets, theta, k_sigma, means):
                     n += 1
                     s += dd[i]
         means[g] = s / n if n > 0 else theta
+
+
+@numba.njit(cache=True)
+def chamfer_terms(model_points, offsets, scene_points, scene_map, theta, k_sigma, model_term,
+                  scene_term):
+    """Both directed terms of eq. 3.10 for a batch of hypotheses in one
+    camera, in one call: :func:`hiatrack.imaging.score.camera_terms` with a
+    threshold ``theta`` (the same lookups, distances and sums, so the same
+    terms to the bit).
+
+    ``model_points`` (P, 2) int: contour pixels ``(x, y)``, hypothesis after
+    hypothesis (``offsets`` (N + 1,) int64); ``scene_points`` (S, 2) int;
+    ``scene_map`` (H, W) float32 their distance map; fills ``model_term``
+    and ``scene_term`` (N,) float64."""
+    n_hyp = offsets.size - 1
+    n_model = model_points.shape[0]
+    dd = np.empty(n_model)
+    mx = np.empty(n_model, np.int64)
+    my = np.empty(n_model, np.int64)
+    for i in range(n_model):
+        mx[i] = model_points[i, 0]
+        my[i] = model_points[i, 1]
+        dd[i] = scene_map[my[i], mx[i]]
+    robust_means(dd, offsets, theta, k_sigma, model_term)
+    n_scene = scene_points.shape[0]
+    if n_scene == 0:
+        scene_term[:] = 0.0
+        return
+    sx = np.empty(n_scene, np.int64)
+    sy = np.empty(n_scene, np.int64)
+    for s in range(n_scene):
+        sx[s] = scene_points[s, 0]
+        sy[s] = scene_points[s, 1]
+    dd_scene = np.full((n_hyp, n_scene), np.inf)
+    scene_distances(mx, my, offsets, sx, sy, theta, dd_scene)
+    robust_means(dd_scene.ravel(), np.arange(n_hyp + 1) * n_scene, theta, k_sigma, scene_term)
 
 
 @numba.njit(cache=True)

@@ -197,13 +197,20 @@ def camera_terms(model_points, offsets, scene_points, scene_map,
     model_points = np.asarray(model_points)
     offsets = np.asarray(offsets, np.int64)
     n_hyp = offsets.size - 1
+    kernels = compiled_scoring() if method == "auto" else None
+    if kernels is not None and config.threshold is not None:   # all in one compiled call
+        model_term, scene_term = np.empty(n_hyp), np.empty(n_hyp)
+        kernels.chamfer_terms(np.ascontiguousarray(model_points.reshape(-1, 2)), offsets,
+                              np.ascontiguousarray(np.asarray(scene_points).reshape(-1, 2)),
+                              scene_map, float(config.threshold), float(config.k_sigma),
+                              model_term, scene_term)
+        return model_term, scene_term
     h, w = scene_map.shape
     if model_points.size:
         flat = model_points[:, 1].astype(np.int64) * w + model_points[:, 0]
         dd_model = scene_map.ravel()[flat]
     else:
         dd_model = np.zeros(0)
-    kernels = compiled_scoring() if method == "auto" else None
     model_term = _means(kernels, dd_model, offsets, config)
     n_scene = len(scene_points)
     if n_scene == 0:

@@ -39,6 +39,11 @@ numba cannot be imported (the numpy path then runs instead), so that
   (``tests/render/test_kernels.py`` allows 1 contour pixel in 10,000; none
   differed in its cases).
 
+* :func:`put_parts` and :func:`split_groups`: :func:`whole_contours`'
+  inputs assembled (every part's polygon padded to one size) and its output
+  split by unit, camera by camera (plain copies in one call each, instead
+  of many small numpy ones).
+
 No ``fastmath``: LLVM neither reassociates nor fuses, so the same
 operations give the numpy path's numbers. ``error_model="numpy"``: a
 division by zero gives inf or NaN (as in numpy), which the Newton
@@ -501,6 +506,68 @@ def whole_contours(poly, places, surfaces, group, want, W, H, xn, yn):
         n_out += counts[it]
     out = out[:n_out]
     return out, counts.reshape(C, B)
+
+
+@numba.njit(cache=True)
+def put_parts(polys, places, index, poly, place):
+    """``polys[:, :, index] = poly`` and ``places[:, :, index] = place``
+    (:func:`whole_contours`' inputs), each polygon padded to ``polys``'
+    V vertices by repeating its last one.
+
+    ``poly`` (C, B', M, V', 2) with V' <= V and ``place`` (C, B', M, 12):
+    B' is the hypotheses' B, or 1 for parts that are the same in every
+    hypothesis; ``index`` (M,) int64."""
+    C, B, V = polys.shape[0], polys.shape[1], polys.shape[3]
+    Bp, M, Vp = poly.shape[1], poly.shape[2], poly.shape[3]
+    for c in range(C):
+        for b in range(B):
+            bs = b if Bp > 1 else 0
+            for j in range(M):
+                g = index[j]
+                for k in range(V):
+                    kk = min(k, Vp - 1)
+                    polys[c, b, g, k, 0] = poly[c, bs, j, kk, 0]
+                    polys[c, b, g, k, 1] = poly[c, bs, j, kk, 1]
+                for q in range(12):
+                    places[c, b, g, q] = place[c, bs, j, q]
+
+
+@numba.njit(cache=True)
+def split_groups(points, counts, groups):
+    """The contour pixels of :func:`whole_contours` regrouped: camera by
+    camera, for each of ``groups`` (U,) in turn, its pixels hypothesis by
+    hypothesis in their order (each hypothesis' row-major).
+
+    Returns
+    -------
+    xy : (N', 2) int32
+        ``(x, y)`` of the pixels of the groups asked for.
+    offsets : (C, U, B + 1) int64
+        ``xy[offsets[c, u, h]:offsets[c, u, h + 1]]`` are group ``u``'s
+        pixels of hypothesis ``h`` in camera ``c``.
+    """
+    C, B = counts.shape
+    U = groups.size
+    xy = np.empty((points.shape[0], 2), np.int32)
+    offsets = np.empty((C, U, B + 1), np.int64)
+    n = 0
+    start = 0
+    for c in range(C):
+        first = start
+        for u in range(U):
+            g = groups[u]
+            at = first
+            for h in range(B):
+                offsets[c, u, h] = n
+                for i in range(at, at + counts[c, h]):
+                    if points[i, 2] == g:
+                        xy[n, 0] = points[i, 0]
+                        xy[n, 1] = points[i, 1]
+                        n += 1
+                at += counts[c, h]
+            offsets[c, u, B] = n
+            start = at
+    return xy[:n], offsets
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")

@@ -1532,24 +1532,19 @@ class Synthesizer:
         mv = np.array([person * N_PARTS + k for k in moved])
         moving = set(mv.tolist())
         still = np.array([g for g in range(P) if g not in moving], np.int64)
-        m_polys, m_places = self._whole_inputs(kin.rotations[:, list(moved)],
-                                               kin.centers[:, list(moved)], mv)
-        V = m_polys.shape[3]
+        jobs = self._whole_inputs(kin.rotations[:, list(moved)], kin.centers[:, list(moved)], mv)
         if still.size:
-            s_polys, s_places = self._still_inputs(R.reshape(P, 3, 3)[still],
-                                                   c.reshape(P, 3)[still], still)
-            V = max(V, s_polys.shape[3])
+            jobs += self._still_inputs(R.reshape(P, 3, 3)[still], c.reshape(P, 3)[still], still)
         n_cam = len(self._cams)
+        V = max(poly.shape[3] for _, poly, _ in jobs)
         polys = np.empty((n_cam, B, P, V, 2))
         places = np.empty((n_cam, B, P, 12))
-        _put_padded(polys, mv, m_polys)
-        places[:, :, mv] = m_places
-        if still.size:
-            _put_padded(polys, still, s_polys)
-            places[:, :, still] = s_places
+        for index, poly, place in jobs:
+            kern.put_parts(polys, places, index, poly, place)
         surf, group = self._whole_static(K)
         want = np.zeros(K * N_UNITS, bool)
-        want[[person * N_UNITS + u for u in units]] = True
+        groups = np.array([person * N_UNITS + u for u in units], np.int64)
+        want[groups] = True
         out = {u: [] for u in units}
         sizes = {cam.size for cam in self._cams}
         runs = ([list(range(n_cam))] if len(sizes) == 1 else [[ci] for ci in range(n_cam)])
@@ -1562,21 +1557,12 @@ class Synthesizer:
             xn, yn = self._kernel_cache[key]
             pts, counts = kern.whole_contours(polys[cams], places[cams], surf, group, want, W, H,
                                               xn, yn)
-            ends = np.cumsum(counts.sum(axis=1))
+            xy, offsets = kern.split_groups(pts, counts, groups)
             for j, ci in enumerate(cams):
-                mine = pts[ends[j] - counts[j].sum():ends[j]]
-                if len(units) == 1:   # only that unit's points were drawn
-                    offsets = np.concatenate([[0], np.cumsum(counts[j])]).astype(np.int64)
-                    out[units[0]].append(ChangedView(self._cams[ci].name, (W, H),
-                                                     np.ascontiguousarray(mine[:, :2]), offsets))
-                    continue
-                owner = np.repeat(np.arange(B), counts[j])
-                for u in units:
-                    sel = mine[:, 2] == person * N_UNITS + u
-                    per = np.bincount(owner[sel], minlength=B)
-                    offsets = np.concatenate([[0], np.cumsum(per)]).astype(np.int64)
-                    out[u].append(ChangedView(self._cams[ci].name, (W, H),
-                                              np.ascontiguousarray(mine[sel, :2]), offsets))
+                for k, u in enumerate(units):
+                    at = offsets[j, k]
+                    out[u].append(ChangedView(self._cams[ci].name, (W, H), xy[at[0]:at[-1]],
+                                              at - at[0]))
         return out
 
     def _whole_static(self, K):
@@ -1595,35 +1581,35 @@ class Synthesizer:
 
     def _still_inputs(self, R, c, parts):
         """:meth:`_whole_inputs` of parts that do not move (R (M, 3, 3), c
-        (M, 3)), the outlines of the last ``_STILL_OUTLINES`` (part,
-        placement) pairs kept (a search's successive parents share most
-        parts' placements)."""
+        (M, 3)), one job per part, its polygon (n_cam, 1, 1, V, 2) the
+        same in every hypothesis; the outlines of the last
+        ``_STILL_OUTLINES`` (part, placement) pairs kept (a search's
+        successive parents share most parts' placements)."""
         cache = self._kernel_cache.setdefault("still", {})
         keys = [(int(g), R[j].tobytes(), c[j].tobytes()) for j, g in enumerate(parts)]
         got = [cache.get(key) for key in keys]
         todo = [j for j, hit in enumerate(got) if hit is None]
         if todo:
-            polys, places = self._whole_inputs(R[todo][None], c[todo][None], parts[todo])
-            for i, j in enumerate(todo):
-                got[j] = (polys[:, 0, i], places[:, 0, i])
-                if len(cache) >= _STILL_OUTLINES:
-                    cache.pop(next(iter(cache)))
-                cache[keys[j]] = got[j]
-        V = max(g[0].shape[1] for g in got)
-        polys = np.empty((len(self._cams), 1, len(parts), V, 2))
-        for j, (poly, _) in enumerate(got):
-            polys[:, 0, j, :poly.shape[1]] = poly
-            polys[:, 0, j, poly.shape[1]:] = poly[:, -1:]
-        places = np.stack([g[1] for g in got], axis=1)[:, None]
-        return polys, places
+            at = {int(parts[j]): j for j in todo}
+            for index, poly, place in self._whole_inputs(R[todo][None], c[todo][None],
+                                                         parts[todo]):
+                for i, g in enumerate(index):
+                    j = at[int(g)]
+                    got[j] = (index[i:i + 1], poly[:, :, i:i + 1], place[:, :, i:i + 1])
+                    if len(cache) >= _STILL_OUTLINES:
+                        cache.pop(next(iter(cache)))
+                    cache[keys[j]] = got[j]
+        return got
 
     def _whole_inputs(self, R, c, parts):
-        """Polygons (n_cam, B, M, V, 2) and placements (n_cam, B, M, 12) of
-        part instances: global parts ``parts`` (M,) (``person * 11 + part``)
-        with part -> world transforms R (B, M, 3, 3), c (B, M, 3); the
-        outlines of all instances of a shape computed together (compiled
+        """Polygons and placements of part instances, as a list of jobs
+        ``(index, polys, places)``: global parts ``parts`` (M,) (``person *
+        11 + part``) with part -> world transforms R (B, M, 3, 3), c (B, M,
+        3); the outlines of all instances of a shape computed together, one
+        job each: ``index`` (M',) int64 its parts (of ``parts``), ``polys``
+        (n_cam, B, M', V, 2) and ``places`` (n_cam, B, M', 12) (compiled
         kernels only)."""
-        B, M = R.shape[:2]
+        B = R.shape[0]
         n_cam = len(self._cams)
         jobs = {}
         for j, g in enumerate(parts):
@@ -1631,7 +1617,7 @@ class Synthesizer:
             jobs.setdefault(id(outline), (outline, []))[1].append(j)
         kern = compiled_kernels()
         R_cam, t_cam = self._camera_stack()
-        results = []
+        out = []
         for outline, members in jobs.values():
             m = np.array(members)
             n = B * len(m)
@@ -1641,15 +1627,9 @@ class Synthesizer:
                                                    np.ascontiguousarray(c[:, m].reshape(-1, 3)))
             poly = outline.polygons(Rc, tc, self._projections(n))
             poly = poly if isinstance(poly, np.ndarray) else _pad_polygons(poly)
-            results.append((m, poly.reshape(n_cam, B, len(m), -1, 2),
-                            place.reshape(n_cam, B, len(m), 12)))
-        V = max(r[1].shape[3] for r in results)
-        polys = np.empty((n_cam, B, M, V, 2))
-        places = np.empty((n_cam, B, M, 12))
-        for m, poly, place in results:
-            _put_padded(polys, m, poly)
-            places[:, :, m] = place
-        return polys, places
+            out.append((np.asarray(parts, np.int64)[m], poly.reshape(n_cam, B, len(m), -1, 2),
+                        place.reshape(n_cam, B, len(m), 12)))
+        return out
 
     def _camera_stack(self):
         """Every camera's rotation (n_cam, 3, 3) and translation (n_cam, 3)."""
@@ -1873,14 +1853,6 @@ class Synthesizer:
         r = rem // Cn
         points = np.stack([c0[h] + (rem - r * Cn), r0[h] + r], axis=1).astype(np.int32)
         return points, np.bincount(h, minlength=len(r0))
-
-
-def _put_padded(polys, index, poly):
-    """``polys[:, :, index] = poly`` for polygons (n_cam, B or 1, M, V', 2)
-    with V' <= V vertices, padded by repeating the last vertex."""
-    V = poly.shape[3]
-    polys[:, :, index, :V] = poly
-    polys[:, :, index, V:] = poly[:, :, :, -1:]
 
 
 def _span_masks_fast(cl, cr, c0, n_cols):

@@ -67,7 +67,8 @@ def test_fast_path_equals_full_image_undirected_chamfer(scene_and_views, theta, 
 @pytest.mark.parametrize("rows", [False, True])
 @pytest.mark.parametrize("theta", [None, 3.0, 8.0, 7.5])
 def test_compiled_scene_term_bit_identical(theta, rows):
-    """The compiled DD̄(S, M) (``method="auto"`` with numba) gives the numpy
+    """The compiled terms (``method="auto"`` with numba: both terms in one
+    call with θ, DD̄(S, M)'s distances compiled without) give the numpy
     paths' terms to the bit: hypotheses near and far from the scene, one
     without contour pixels; contour pixels in row-major order (the kernel's
     row search, as the synthesis gives them) and not."""

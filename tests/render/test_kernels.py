@@ -199,3 +199,48 @@ def test_camera_placements_equal_numpy(synth):
     np.testing.assert_array_equal(tc, want_t)
     np.testing.assert_array_equal(places[:, :9], want_R.reshape(-1, 9))
     np.testing.assert_array_equal(places[:, 9:], synthesis._camera_in_part(want_R, want_t))
+
+
+def test_put_parts_pads_with_the_last_vertex():
+    """``put_parts`` equals numpy assignment, each polygon padded by its
+    last vertex, and broadcasts a part that is the same in every
+    hypothesis."""
+    kern = compiled_kernels()
+    rng = np.random.default_rng(5)
+    polys = np.full((2, 3, 6, 7, 2), -1.0)
+    places = np.full((2, 3, 6, 12), -1.0)
+    moving = rng.normal(size=(2, 3, 2, 4, 2))
+    moving[1, 2, 0] = np.nan                       # a part behind the camera
+    still = rng.normal(size=(2, 1, 1, 7, 2))
+    p_moving, p_still = rng.normal(size=(2, 3, 2, 12)), rng.normal(size=(2, 1, 1, 12))
+    kern.put_parts(polys, places, np.array([4, 1]), moving, p_moving)
+    kern.put_parts(polys, places, np.array([3]), still, p_still)
+    want = np.full_like(polys, -1.0)
+    want[:, :, [4, 1], :4] = moving
+    want[:, :, [4, 1], 4:] = moving[:, :, :, -1:]
+    want[:, :, 3] = still[:, :, 0]
+    np.testing.assert_array_equal(polys, want)
+    want_places = np.full_like(places, -1.0)
+    want_places[:, :, [4, 1]] = p_moving
+    want_places[:, :, 3] = p_still[:, :, 0]
+    np.testing.assert_array_equal(places, want_places)
+
+
+def test_split_groups_keeps_the_order_of_each_group():
+    """``split_groups`` gives each camera's pixels of each group, hypothesis
+    by hypothesis, in their order: the boolean selection of the points."""
+    kern = compiled_kernels()
+    rng = np.random.default_rng(6)
+    counts = rng.integers(0, 9, (3, 4))
+    points = np.stack([rng.integers(0, 99, counts.sum()), rng.integers(0, 99, counts.sum()),
+                       rng.integers(0, 4, counts.sum())], axis=1).astype(np.int32)
+    groups = np.array([2, 0])
+    xy, offsets = kern.split_groups(points, counts, groups)
+    ends = np.cumsum(counts.ravel()).reshape(counts.shape)
+    for c in range(3):
+        for k, g in enumerate(groups):
+            for h in range(4):
+                mine = points[ends[c, h] - counts[c, h]:ends[c, h]]
+                want = mine[mine[:, 2] == g, :2]
+                np.testing.assert_array_equal(xy[offsets[c, k, h]:offsets[c, k, h + 1]], want)
+    assert offsets[-1, -1, -1] == len(xy) == np.isin(points[:, 2], groups).sum()
