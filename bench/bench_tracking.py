@@ -11,7 +11,13 @@ stage with distance maps of the whole image (the undirected chamfer of
 eq. 3.10, ``undirected_chamfer``), timed on a sample of hypotheses and
 scaled to the frame's budget. The issue's target: >= 2 frames/s at 320x240.
 
-Usage: python bench/bench_tracking.py [--frames N] [--no-640]
+Then, for 320x240, where the time goes: the same frames tracked again with
+timers around the compiled kernels and the main numpy steps, each
+component's own time (its callees' taken out) per frame, and the rest (the
+search, pose bookkeeping and array assembly in Python) as the difference
+from the step's time. The timers cost a few ms per frame.
+
+Usage: python bench/bench_tracking.py [--frames N] [--no-640] [--no-breakdown]
 """
 
 from __future__ import annotations
@@ -47,7 +53,67 @@ def plain_seconds_per_hypothesis(tracker, scene, poses, n=12) -> float:
     return (time.perf_counter() - t) / n
 
 
-def bench(recording: Path, n_frames: int, label: str) -> None:
+#: (label, module, attribute) of the timed components of the breakdown; a
+#: class attribute as "Class.method".
+COMPONENTS = (
+    ("z-buffer and contours (compiled)", "hiatrack.render._kernels", "whole_contours"),
+    ("part outlines (compiled)", "hiatrack.render._kernels", "hull_polygons"),
+    ("part outlines (compiled)", "hiatrack.render._kernels", "revolution_polygons"),
+    ("part outlines (compiled)", "hiatrack.render._kernels", "camera_placements"),
+    ("chamfer terms (compiled)", "hiatrack.imaging._kernels", "chamfer_terms"),
+    ("scene distance maps", "hiatrack.imaging.distance", "exact_euclidean"),
+    ("forward kinematics (numpy)", "hiatrack.body.model", "BodyModel.forward_kinematics"),
+    ("lattice states to poses (numpy)", "hiatrack.tracking.evaluate", "step_locally"),
+    ("image analysis and re-assignment", "hiatrack.imaging.analysis", "analyze_view"),
+    ("image analysis and re-assignment", "hiatrack.imaging.analysis", "reassign"),
+    ("full synthesis (for the analysis)", "hiatrack.render.synthesis", "Synthesizer.render"),
+)
+
+
+class Breakdown:
+    """Exclusive wall time per label of the functions it wraps."""
+
+    def __init__(self):
+        self.seconds: dict = {}
+        self.calls: dict = {}
+        self._stack: list = []
+        self._undo: list = []
+
+    def _wrap(self, label, f):
+        def timed(*args, **kwargs):
+            self._stack.append(0.0)
+            t0 = time.perf_counter()
+            try:
+                return f(*args, **kwargs)
+            finally:
+                elapsed = time.perf_counter() - t0
+                inner = self._stack.pop()
+                self.seconds[label] = self.seconds.get(label, 0.0) + elapsed - inner
+                self.calls[label] = self.calls.get(label, 0) + 1
+                if self._stack:
+                    self._stack[-1] += elapsed
+        return timed
+
+    def __enter__(self):
+        import importlib
+
+        for label, module, name in COMPONENTS:
+            owner = importlib.import_module(module)
+            if "." in name:
+                cls, name = name.split(".")
+                owner = getattr(owner, cls)
+            f = owner.__dict__[name] if isinstance(owner, type) else getattr(owner, name)
+            self._undo.append((owner, name, f))
+            setattr(owner, name, self._wrap(label, f))
+        return self
+
+    def __exit__(self, *exc):
+        for owner, name, f in reversed(self._undo):
+            setattr(owner, name, f)
+        self._undo.clear()
+
+
+def setup(recording: Path):
     sys.path.insert(0, str(ROOT))
     from hiatrack.io.frames import read_image
     from hiatrack.io.model_json import read_model
@@ -60,7 +126,39 @@ def bench(recording: Path, n_frames: int, label: str) -> None:
     truth = read_track(recording / "ground_truth" / "track.h5")
     tracker = Tracker(model, layout.rig.cameras)
     bgs = [read_image(layout.backgrounds[n]) for n in layout.rig.names]
-    poses = truth.poses[:, 0].copy()
+    return layout, tracker, bgs, truth.poses[:, 0].copy()
+
+
+def frame_images(layout, t):
+    return [layout.sources[n].read(layout.sources[n].keys()[t]) for n in layout.rig.names]
+
+
+def breakdown(recording: Path, n_frames: int, label: str) -> None:
+    """Print where a frame's time goes (:data:`COMPONENTS`)."""
+    layout, tracker, bgs, poses = setup(recording)
+    tracker.synth.render(poses)
+    tracker.synth.render_whole(poses, 0, poses[:1])
+    frames = [frame_images(layout, t) for t in range(1, n_frames + 1)]
+    with Breakdown() as b:
+        t0 = time.perf_counter()
+        for images in frames:
+            poses = tracker.step(images, bgs, poses).poses
+        total = time.perf_counter() - t0
+    rows = sorted(b.seconds.items(), key=lambda kv: -kv[1])
+    rows.append(("the rest: search, poses, assembly (Python)", total - sum(b.seconds.values())))
+    print(f"\nwhere the time goes, {label} ({n_frames} frames tracked again, each part's own "
+          "time):")
+    print(f"  {'component':<44} {'ms/frame':>9} {'share':>6} {'calls/frame':>12}")
+    for name, sec in rows:
+        calls = b.calls.get(name)
+        print(f"  {name:<44} {sec / n_frames * 1e3:9.0f} {sec / total * 100:5.0f}% "
+              f"{'' if calls is None else format(calls / n_frames, '.0f'):>12}")
+    print(f"  {'total (' + format(n_frames / total, '.2f') + ' frames/s with the timers)':<44} "
+          f"{total / n_frames * 1e3:9.0f} {100:5.0f}%")
+
+
+def bench(recording: Path, n_frames: int, label: str) -> None:
+    layout, tracker, bgs, poses = setup(recording)
     # Load the compiled kernels (numba's cache; compiled on a fresh clone's
     # first run) outside the timings: once per process.
     t0 = time.perf_counter()
@@ -69,7 +167,7 @@ def bench(recording: Path, n_frames: int, label: str) -> None:
     warm = time.perf_counter() - t0
     t_total, t_analysis, evals = 0.0, 0.0, 0
     for t in range(1, n_frames + 1):
-        images = [layout.sources[n].read(layout.sources[n].keys()[t]) for n in layout.rig.names]
+        images = frame_images(layout, t)
         t0 = time.perf_counter()
         _, scene, _ = tracker.analyze(images, bgs, poses)
         t_analysis += time.perf_counter() - t0
@@ -91,6 +189,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=3)
     ap.add_argument("--no-640", action="store_true")
+    ap.add_argument("--no-breakdown", action="store_true",
+                    help="skip the table of where the 320x240 time goes")
     args = ap.parse_args(argv)
     print(f"{'size':>8} {'frames/s':>9} {'hyp/s':>8} {'analysis ms':>12} "
           f"{'plain fr/s':>12} {'speed-up':>8}   (target >= 2 frames/s at 320x240)")
@@ -107,6 +207,8 @@ def main(argv=None) -> int:
                 print("could not render the 640x480 recording")
                 return 1
             bench(rec, args.frames, "640x480")
+    if not args.no_breakdown:
+        breakdown(ROOT / "fixtures" / "two-elbow-rotation", args.frames, "320x240")
     return 0
 
 
