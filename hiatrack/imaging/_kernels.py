@@ -131,16 +131,20 @@ def chamfer_terms(model_points, offsets, scene_points, scene_map, theta, k_sigma
 
     ``model_points`` (P, 2) int: contour pixels ``(x, y)``, hypothesis after
     hypothesis (``offsets`` (N + 1,) int64); ``scene_points`` (S, 2) int;
-    ``scene_map`` (H, W) float32 their distance map; fills ``model_term``
-    and ``scene_term`` (N,) float64."""
+    ``scene_map`` (H, W) float32 their distance map (IndexError for a
+    contour pixel outside it); fills ``model_term`` and ``scene_term`` (N,)
+    float64."""
     n_hyp = offsets.size - 1
     n_model = model_points.shape[0]
+    H, W = scene_map.shape
     dd = np.empty(n_model)
     mx = np.empty(n_model, np.int64)
     my = np.empty(n_model, np.int64)
     for i in range(n_model):
         mx[i] = model_points[i, 0]
         my[i] = model_points[i, 1]
+        if mx[i] < 0 or mx[i] >= W or my[i] < 0 or my[i] >= H:
+            raise IndexError("a contour pixel lies outside the distance map")
         dd[i] = scene_map[my[i], mx[i]]
     robust_means(dd, offsets, theta, k_sigma, model_term)
     n_scene = scene_points.shape[0]

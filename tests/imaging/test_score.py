@@ -160,3 +160,16 @@ def test_compiled_scene_distances_row_search_equals_brute_force():
                              scene[:, 1].copy(), np.inf if theta is None else theta, got)
         want = _scene_distances_pairs(model, offsets, scene, theta)
         np.testing.assert_array_equal(got, want)
+
+
+def test_compiled_terms_reject_contour_pixels_outside_the_map():
+    from hiatrack.imaging.score import compiled_scoring
+
+    if compiled_scoring() is None:
+        pytest.skip("numba not available")
+    scene = np.array([[1, 1], [3, 2]], np.int32)
+    scene_map = np.zeros((4, 5), np.float32)
+    for bad in ([5, 0], [0, 4], [-1, 2]):
+        with pytest.raises(IndexError):
+            camera_terms(np.array([[0, 0], bad], np.int32), np.array([0, 2]), scene, scene_map,
+                         ChamferConfig(8.0))
