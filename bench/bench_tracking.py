@@ -15,7 +15,8 @@ Then, for 320x240, where the time goes: the same frames tracked again with
 timers around the compiled kernels and the main numpy steps, each
 component's own time (its callees' taken out) per frame, and the rest (the
 search, pose bookkeeping and array assembly in Python) as the difference
-from the step's time. The timers cost a few ms per frame.
+from the step's time. The timers cost about 1 µs per call, a few ms
+per frame (about 3,500 calls at 320x240).
 
 Usage: python bench/bench_tracking.py [--frames N] [--no-640] [--no-breakdown]
 """
