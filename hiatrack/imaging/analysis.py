@@ -120,7 +120,9 @@ class ViewAnalysis:
     ----------
     camera : str
     edges : EdgeSegments
-        All linked edge segments (after curvature grouping when enabled).
+        All linked edge segments; with curvature grouping, those that reach
+        the dilated foreground split into constant-curvature pieces (the
+        others, masked away from ``foreground_edges`` anyway, whole).
     foreground : Foreground
         The background subtraction.
     foreground_edges : EdgeSegments
@@ -201,12 +203,12 @@ def analyze_view(image, background, config: AnalysisConfig = AnalysisConfig(), *
     edge_mask = detect_edges(image, low=config.canny_low, high=config.canny_high,
                              blur_sigma=config.blur_sigma, percentile=config.canny_percentile)
     edges = link_edges(edge_mask, min_length=config.min_segment_length)
-    if config.curvature_grouping:
-        edges = split_constant_curvature(edges, tolerance_deg=config.curvature_tolerance_deg,
-                                         min_length=config.min_segment_length)
     fg = subtract_background(image, background, config.foreground)
-    fg_edges = edges.masked(dilate(fg.mask, config.foreground_dilation_px),
-                            min_length=config.min_segment_length)
+    near = dilate(fg.mask, config.foreground_dilation_px)
+    if config.curvature_grouping:   # the chains that reach the foreground
+        edges = split_constant_curvature(edges, tolerance_deg=config.curvature_tolerance_deg,
+                                         min_length=config.min_segment_length, within=near)
+    fg_edges = edges.masked(near, min_length=config.min_segment_length)
     if predicted is None:
         return ViewAnalysis(camera, edges, fg, fg_edges, fg_edges,
                             np.zeros((len(fg_edges.points), 0), bool), 0)

@@ -691,7 +691,8 @@ def _best_split(s: np.ndarray, theta: np.ndarray, k_min: int, k_max: int) -> int
 
 
 def split_constant_curvature(segments: EdgeSegments, *, tolerance_deg: float = 15.0,
-                             smoothing_px: float = 3.0, min_length: int = 5) -> EdgeSegments:
+                             smoothing_px: float = 3.0, min_length: int = 5,
+                             within=None) -> EdgeSegments:
     """Split chains into pieces of roughly constant curvature (§3.5).
 
     "[The image analysis component] groups the edges into constant
@@ -730,6 +731,13 @@ def split_constant_curvature(segments: EdgeSegments, *, tolerance_deg: float = 1
         Gaussian σ along the chain, points.
     min_length : int >= 1, keyword-only
         Shortest piece a split may leave, and shortest kept chain, pixels.
+    within : (H, W) bool, optional, keyword-only
+        Only chains with a pixel in it are split; the others are kept whole
+        (:func:`~hiatrack.imaging.analysis.analyze_view` passes the dilated
+        foreground: the pieces of a chain wholly outside it would all be
+        masked away). The chains that are split get the same pieces as
+        without ``within`` (their tangent angles are computed over all
+        chains, as without it).
 
     Returns
     -------
@@ -752,6 +760,11 @@ def split_constant_curvature(segments: EdgeSegments, *, tolerance_deg: float = 1
     min_length = _check_min_length(min_length)
     if segments.n_segments == 0:
         return segments
+    if within is not None:
+        within = np.asarray(within)
+        if within.dtype != bool or within.shape != segments.shape:
+            raise HiatrackError(f"constant-curvature split: within must be {segments.shape} "
+                                f"bool, got {within.shape} {within.dtype}")
     tolerance = np.deg2rad(tolerance_deg)
     margin = max(1, int(np.ceil(3 * smoothing_px)))
     theta, arc = _tangent_angles(segments, smoothing_px)
@@ -759,6 +772,9 @@ def split_constant_curvature(segments: EdgeSegments, *, tolerance_deg: float = 1
     points = segments.points.astype(np.float64)
 
     passes = _segment_line_residuals(theta, arc, starts, lengths) <= tolerance
+    if within is not None:   # chains wholly outside are kept whole
+        inside = within[segments.points[:, 1], segments.points[:, 0]]
+        passes |= np.add.reduceat(inside.astype(np.int64), starts) == 0
     pieces = []   # (global point indices, closed) of every piece, in order
     for s_idx in range(segments.n_segments):
         a, n = int(starts[s_idx]), int(lengths[s_idx])

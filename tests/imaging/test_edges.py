@@ -543,6 +543,44 @@ def test_split_of_recording_edges_keeps_order_and_pixels(frame_edges):
         assert len(np.unique(labels[p[:, 1], p[:, 0]])) == 1
 
 
+def test_split_within_a_mask_splits_only_the_chains_that_reach_it(frame_edges):
+    """``within``: the chains that reach the mask get the pieces they get
+    without it, the others stay whole, and masking gives the same pieces."""
+    segments = link_edges(frame_edges[1])
+    h, w = segments.shape
+    mask = np.zeros((h, w), bool)
+    mask[h // 4:3 * h // 4, w // 3:2 * w // 3] = True
+    full = split(segments)
+    part = split(segments, within=mask)
+    reach = [bool(mask[p[:, 1], p[:, 0]].any()) for p in map(segments.segment, range(
+        segments.n_segments))]
+    assert 0 < sum(reach) < len(reach)
+    labels = segments.label_image()
+
+    def by_chain(pieces):
+        out = {}
+        for k in range(pieces.n_segments):
+            p = pieces.segment(k)
+            out.setdefault(int(labels[p[0, 1], p[0, 0]]) - 1, []).append(p)
+        return out
+
+    got, want = by_chain(part), by_chain(full)
+    for chain, hit in enumerate(reach):
+        if hit:
+            assert len(got[chain]) == len(want[chain])
+            for a, b in zip(got[chain], want[chain]):
+                np.testing.assert_array_equal(a, b)
+        else:
+            assert len(got[chain]) == 1
+            assert set(map(tuple, got[chain][0])) == set(map(tuple, segments.segment(chain)))
+    a, b = part.masked(mask, min_length=5), full.masked(mask, min_length=5)
+    np.testing.assert_array_equal(a.points, b.points)
+    np.testing.assert_array_equal(a.offsets, b.offsets)
+    np.testing.assert_array_equal(a.closed, b.closed)
+    with pytest.raises(HiatrackError, match="within"):
+        split(segments, within=mask[1:])
+
+
 def test_split_degenerate_input():
     empty = EdgeSegments.empty((10, 10))
     assert split_constant_curvature(empty).n_segments == 0
