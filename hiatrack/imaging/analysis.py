@@ -242,22 +242,26 @@ def reassign(analysis: ViewAnalysis, predicted, config: AnalysisConfig = Analysi
     -------
     ViewAnalysis
     """
-    from hiatrack.imaging.assign import assign_edges, filter_segments, unit_distance_maps
+    from hiatrack.imaging.assign import assign_edges, filter_segments, unit_map_list
 
     if predicted.labels.shape != analysis.foreground.mask.shape:
         raise HiatrackError(f"camera {analysis.camera!r}: the predicted view is "
                             f"{predicted.labels.shape[1]}x{predicted.labels.shape[0]}, the image "
                             f"{analysis.foreground.mask.shape[1]}x"
                             f"{analysis.foreground.mask.shape[0]}")
-    if unit_maps is None:
-        unit_maps = unit_distance_maps(predicted, metric=config.metric, maps=maps)
-    flat_maps = unit_maps.reshape((-1,) + unit_maps.shape[2:])
-    model_map = flat_maps.min(axis=0)
+    if unit_maps is None:   # the maps, not stacked (most are kept ones)
+        flat_maps = unit_map_list(predicted, metric=config.metric, maps=maps)
+        n_people = len(predicted.contours)
+    else:
+        flat_maps = list(unit_maps.reshape((-1,) + unit_maps.shape[2:]))
+        n_people = unit_maps.shape[0]
+    model_map = flat_maps[0].copy()          # the minimum over the units
+    for m in flat_maps[1:]:
+        np.minimum(model_map, m, out=model_map)
     kept = filter_segments(analysis.foreground_edges, model_map, config.filter_threshold_px)
     membership = assign_edges(kept.points, flat_maps, ratio=config.assignment_ratio,
                               max_distance=config.assignment_max_px)
-    return dataclasses.replace(analysis, kept=kept, membership=membership,
-                               n_people=unit_maps.shape[0])
+    return dataclasses.replace(analysis, kept=kept, membership=membership, n_people=n_people)
 
 
 def scene_edges(analyses, *, metric: str = "euclidean", maps=None):

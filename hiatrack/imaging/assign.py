@@ -38,12 +38,24 @@ def unit_distance_maps(view, *, metric: str = "euclidean", maps=None) -> np.ndar
         ``[person, unit]``; ``inf`` everywhere for a unit without contour
         pixels in this view.
     """
+    per_unit = unit_map_list(view, metric=metric, maps=maps)
+    n_units = len(view.contours[0]) if view.contours else 0
+    out = np.empty((len(view.contours), n_units) + view.labels.shape, np.float32)
+    for i, m in enumerate(per_unit):
+        out[divmod(i, n_units)] = m
+    return out
+
+
+def unit_map_list(view, *, metric: str = "euclidean", maps=None) -> list:
+    """:func:`unit_distance_maps` as a list of K U (H, W) float32 maps,
+    ``[person * U + unit]``, not stacked (those of ``maps`` are its kept,
+    read-only maps)."""
     from hiatrack.imaging.distance import distance_map
 
     shape = view.labels.shape
     one = distance_map if maps is None else maps
-    return np.stack([np.stack([one(np.asarray(c).reshape(-1, 2), shape, metric=metric)
-                               for c in person]) for person in view.contours])
+    return [one(np.asarray(c).reshape(-1, 2), shape, metric=metric)
+            for person in view.contours for c in person]
 
 
 def segment_distances(segments, model_map) -> np.ndarray:
@@ -93,9 +105,10 @@ def assign_edges(points_px, unit_maps, *, ratio: float = 0.8,
     Parameters
     ----------
     points_px : (N, 2) int, pixels (x, y)
-    unit_maps : (U, H, W) float
+    unit_maps : (U, H, W) float, or a sequence of U (H, W) maps
         Distance maps of the predicted contours of U units (flatten
-        ``[person, unit]`` of :func:`unit_distance_maps` for several people).
+        ``[person, unit]`` of :func:`unit_distance_maps` for several people,
+        or :func:`unit_map_list`).
     ratio : float in (0, 1], keyword-only
         A pixel also goes to the second-nearest unit when ``d1 / d2 >
         ratio`` (nearest and second-nearest distances): ``1`` assigns every
@@ -111,12 +124,14 @@ def assign_edges(points_px, unit_maps, *, ratio: float = 0.8,
     if not 0 < ratio <= 1:
         raise HiatrackError(f"edge assignment: the ratio threshold must be in (0, 1], got {ratio}")
     pts = np.asarray(points_px).reshape(-1, 2)
-    unit_maps = np.asarray(unit_maps)
-    n_units = unit_maps.shape[0]
+    if not isinstance(unit_maps, (list, tuple)):
+        unit_maps = np.asarray(unit_maps)
+    n_units = len(unit_maps)
     member = np.zeros((len(pts), n_units), bool)
     if len(pts) == 0 or n_units == 0:
         return member
-    d = unit_maps[:, pts[:, 1], pts[:, 0]].T.astype(np.float64)  # (N, U)
+    flat = pts[:, 1].astype(np.int64) * unit_maps[0].shape[1] + pts[:, 0]
+    d = np.stack([np.take(m, flat) for m in unit_maps], axis=1).astype(np.float64)  # (N, U)
     order = np.argsort(d, axis=1, kind="stable")
     rows = np.arange(len(pts))
     first = order[:, 0]

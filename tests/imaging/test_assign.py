@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from hiatrack.errors import HiatrackError
-from hiatrack.imaging.assign import assign_edges, unit_distance_maps
+from hiatrack.imaging.assign import assign_edges, unit_distance_maps, unit_map_list
 from hiatrack.imaging.distance import distance_map
 
 
@@ -32,6 +32,8 @@ def test_assignment_equals_brute_force(ratio):
     got = assign_edges(pts, maps, ratio=ratio)
     np.testing.assert_array_equal(got, brute_assign(pts, units, ratio))
     assert np.all(got.sum(axis=1) >= 1) and np.all(got.sum(axis=1) <= 2)
+    # the maps as a list (reassign's): the same
+    np.testing.assert_array_equal(assign_edges(pts, list(maps), ratio=ratio), got)
 
 
 def test_assignment_limits():
@@ -57,6 +59,10 @@ def test_unit_distance_maps_of_a_synthesized_view():
     view = rec.truth(0)[0]
     maps = unit_distance_maps(view)
     assert maps.shape == (2, 5) + view.labels.shape
+    listed = unit_map_list(view)
+    assert len(listed) == 10
+    for i, m in enumerate(listed):
+        np.testing.assert_array_equal(m, maps[divmod(i, 5)])
     for k in range(2):
         for u in range(5):
             pts = view.contours[k][u]
