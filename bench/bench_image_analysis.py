@@ -4,8 +4,10 @@ On frame 9 of every camera of the bundled ``turn-walk`` recording (320x240)
 and the same frames upscaled to 640x480 (frames, backgrounds and the
 prediction's distance maps scaled alike), with the true pose as the
 prediction: the milliseconds of each step (edge detection, linking,
-curvature grouping, background subtraction, masking, unit distance maps,
-filtering and assignment) and the whole ``analyze_view``. Single process.
+background subtraction, curvature grouping of every chain and, as
+``analyze_view`` does it, of the chains that reach the dilated foreground,
+masking, unit distance maps, filtering and assignment) and the whole
+``analyze_view``. Single process.
 
 Usage: python bench/bench_image_analysis.py [--repeat N]
 """
@@ -69,13 +71,17 @@ def main(argv=None) -> int:
             steps["edges"], e = _best(partial(detect_edges, image,
                                               percentile=cfg.canny_percentile), args.repeat)
             steps["linking"], seg = _best(partial(link_edges, e, min_length=5), args.repeat)
-            steps["curvature"], seg = _best(
-                partial(split_constant_curvature, seg,
-                        tolerance_deg=cfg.curvature_tolerance_deg, min_length=5), args.repeat)
             steps["foreground"], fg = _best(partial(subtract_background, image, bg),
                                             args.repeat)
-            steps["masking"], fe = _best(partial(seg.masked, dilate(fg.mask, 3), min_length=5),
-                                         args.repeat)
+            near = dilate(fg.mask, 3)
+            steps["curvature, all chains"], _ = _best(
+                partial(split_constant_curvature, seg,
+                        tolerance_deg=cfg.curvature_tolerance_deg, min_length=5), args.repeat)
+            # analyze_view's: only the chains that reach the dilated foreground
+            steps["curvature"], seg = _best(
+                partial(split_constant_curvature, seg, tolerance_deg=cfg.curvature_tolerance_deg,
+                        min_length=5, within=near), args.repeat)
+            steps["masking"], fe = _best(partial(seg.masked, near, min_length=5), args.repeat)
             flat = maps.reshape((-1,) + maps.shape[2:])
             if scale == 1:
                 steps["unit maps"], _ = _best(partial(unit_distance_maps, view), args.repeat)

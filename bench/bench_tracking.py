@@ -10,6 +10,9 @@ full in every view (``Synthesizer.render``) and scored on every unit of the
 stage with distance maps of the whole image (the undirected chamfer of
 eq. 3.10, ``undirected_chamfer``), timed on a sample of hypotheses and
 scaled to the frame's budget. The issue's target: >= 2 frames/s at 320x240.
+"CPU fr/s" divides the frames by this process' CPU time instead of the
+wall time: this virtual machine loses time to its host (steal) by the
+minute, which slows the wall clock and not the CPU time.
 
 Then, for 320x240, where the time goes: the same frames tracked again with
 timers around the compiled kernels and the main numpy steps, each
@@ -166,22 +169,23 @@ def bench(recording: Path, n_frames: int, label: str) -> None:
     tracker.synth.render(poses)
     tracker.synth.render_whole(poses, 0, poses[:1])
     warm = time.perf_counter() - t0
-    t_total, t_analysis, evals = 0.0, 0.0, 0
+    t_total, t_cpu, t_analysis, evals = 0.0, 0.0, 0.0, 0
     for t in range(1, n_frames + 1):
         images = frame_images(layout, t)
         t0 = time.perf_counter()
         _, scene, _ = tracker.analyze(images, bgs, poses)
         t_analysis += time.perf_counter() - t0
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         est = tracker.step(images, bgs, poses)
         t_total += time.perf_counter() - t0
+        t_cpu += time.process_time() - c0
         evals += int(est.evaluations.sum())
         poses = est.poses
     per_frame = t_total / n_frames
     plain = plain_seconds_per_hypothesis(tracker, scene, poses)
     budget = sum(s.budget for s in tracker.config.search.stages)
     plain_frame = plain * budget + t_analysis / n_frames
-    print(f"{label:>8} {1 / per_frame:9.2f} {evals / t_total:8.0f} "
+    print(f"{label:>8} {1 / per_frame:9.2f} {n_frames / t_cpu:8.2f} {evals / t_total:8.0f} "
           f"{t_analysis / n_frames * 1e3:12.0f} {1 / plain_frame:12.3f} "
           f"{plain_frame / per_frame:7.1f}x   (kernels loaded in {warm:.1f} s)")
 
@@ -193,7 +197,7 @@ def main(argv=None) -> int:
     ap.add_argument("--no-breakdown", action="store_true",
                     help="skip the table of where the 320x240 time goes")
     args = ap.parse_args(argv)
-    print(f"{'size':>8} {'frames/s':>9} {'hyp/s':>8} {'analysis ms':>12} "
+    print(f"{'size':>8} {'frames/s':>9} {'CPU fr/s':>8} {'hyp/s':>8} {'analysis ms':>12} "
           f"{'plain fr/s':>12} {'speed-up':>8}   (target >= 2 frames/s at 320x240)")
     bench(ROOT / "fixtures" / "two-elbow-rotation", args.frames, "320x240")
     if not args.no_640:
