@@ -74,7 +74,7 @@ def main(argv=None) -> int:
             steps["foreground"], fg = _best(partial(subtract_background, image, bg),
                                             args.repeat)
             near = dilate(fg.mask, 3)
-            steps["curvature, all chains"], _ = _best(
+            steps["curvature (all)"], _ = _best(
                 partial(split_constant_curvature, seg,
                         tolerance_deg=cfg.curvature_tolerance_deg, min_length=5), args.repeat)
             # analyze_view's: only the chains that reach the dilated foreground
