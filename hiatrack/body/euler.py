@@ -23,8 +23,9 @@ def euler_zyz_to_matrix(phi, theta, psi) -> np.ndarray:
     R : (*, 3, 3) float64
         ``Rz(phi) @ Ry(theta) @ Rz(psi)``, written out as in eq. 3.3.
     """
-    phi, theta, psi = np.broadcast_arrays(*(np.asarray(a, dtype=np.float64)
-                                            for a in (phi, theta, psi)))
+    phi, theta, psi = (np.asarray(a, dtype=np.float64) for a in (phi, theta, psi))
+    if not phi.shape == theta.shape == psi.shape:
+        phi, theta, psi = np.broadcast_arrays(phi, theta, psi)
     cf, sf = np.cos(phi), np.sin(phi)
     ct, st = np.cos(theta), np.sin(theta)
     cp, sp = np.cos(psi), np.sin(psi)
