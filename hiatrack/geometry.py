@@ -36,7 +36,11 @@ def rodrigues_to_matrix(rvec: np.ndarray) -> np.ndarray:
     c = (1.0 - np.cos(theta))[..., None, None]
     R = np.eye(3) + s * kx + c * (kx @ kx)
     # Below 1e-12 rad the second-order term is far under rounding: I + [r]x.
-    return np.where(small[..., None, None], np.eye(3) + _skew(rvec), R)
+    if R.ndim == 2:
+        return np.eye(3) + _skew(rvec) if small else R
+    if small.any():
+        R[small] = np.eye(3) + _skew(rvec[small])
+    return R
 
 
 def matrix_to_rodrigues(R: np.ndarray) -> np.ndarray:

@@ -90,7 +90,7 @@ def local_chart_joints(parameters) -> tuple:
     return tuple(out)
 
 
-def step_locally(origin, offsets, joints) -> np.ndarray:
+def step_locally(origin, offsets, joints, *, frames=None) -> np.ndarray:
     """Poses whose chart joints are turned about their own axes.
 
     ``E = E_0 · exp([δ]×)`` (the Rodrigues rotation of ``δ``) with
@@ -105,6 +105,8 @@ def step_locally(origin, offsets, joints) -> np.ndarray:
     offsets : (M, P) float, degrees
         Lattice offsets ``k η`` of the stage's parameters.
     joints : from :func:`local_chart_joints`
+    frames : sequence of (3, 3) float64, optional, keyword-only
+        ``E_0`` of every joint, if already computed (:func:`joint_frames`).
 
     Returns
     -------
@@ -112,21 +114,31 @@ def step_locally(origin, offsets, joints) -> np.ndarray:
         ``origin`` with every chart joint's three angles replaced (other
         parameters untouched).
     """
-    from hiatrack.body.euler import euler_zyz_to_matrix, matrix_to_euler_zyz
+    from hiatrack.body.euler import matrix_to_euler_zyz
     from hiatrack.geometry import rodrigues_to_matrix
 
     offsets = np.atleast_2d(offsets)
     out = np.repeat(np.asarray(origin, np.float64)[None], len(offsets), axis=0)
-    for cols, (e, a, t) in joints:
+    if frames is None:
+        frames = joint_frames(origin, joints)
+    for (cols, (e, a, t)), E0 in zip(joints, frames):
         delta = np.zeros((len(offsets), 3))
         delta[:, 1] = offsets[:, cols[0]]
         delta[:, 0] = offsets[:, cols[1]]
         if cols[2] >= 0:
             delta[:, 2] = offsets[:, cols[2]]
-        E0 = euler_zyz_to_matrix(*np.radians([origin[a], origin[e], origin[t]]))
         phi, theta, psi = matrix_to_euler_zyz(E0 @ rodrigues_to_matrix(np.radians(delta)))
         out[:, a], out[:, e], out[:, t] = np.degrees(phi), np.degrees(theta), np.degrees(psi)
     return out
+
+
+def joint_frames(origin, joints) -> list:
+    """``E_0`` (3, 3) of every chart joint of :func:`step_locally` at
+    ``origin`` (22,): its Z-Y-Z rotation (eq. 3.3)."""
+    from hiatrack.body.euler import euler_zyz_to_matrix
+
+    return [euler_zyz_to_matrix(*np.radians([origin[a], origin[e], origin[t]]))
+            for _, (e, a, t) in joints]
 
 
 def unit_scores(synth, scene, poses, person, hypotheses, units, chamfer) -> np.ndarray:
@@ -194,6 +206,7 @@ class StageEvaluator:
         self._origin = np.array(pose, np.float64)
         self._scores: dict = {}
         self._poses: dict = {}   # pose of each state asked for
+        self._frames = joint_frames(self._origin, self.chart)
 
     def pose_of(self, states) -> np.ndarray:
         """(M, 22) poses of lattice states (M, P): chart joints turned
@@ -213,7 +226,7 @@ class StageEvaluator:
     def _poses_of(self, states) -> np.ndarray:
         offsets = states * self.steps
         if self.chart:
-            out = step_locally(self.origin, offsets, self.chart)
+            out = step_locally(self.origin, offsets, self.chart, frames=self._frames)
         else:
             out = np.repeat(self.origin[None], len(states), axis=0)
         add = self.index[self._additive]
