@@ -108,6 +108,7 @@ def test_rodrigues_to_matrix_vectorized_shapes():
     Rm = rodrigues_to_matrix(mixed)
     for r, Ri in zip(mixed, Rm):
         np.testing.assert_allclose(Ri, cv_matrix(r), atol=1e-15)
+        np.testing.assert_array_equal(Ri, rodrigues_to_matrix(r))   # one vector alone: the same
 
 
 # -- matrix_to_rodrigues ------------------------------------------------------

@@ -170,6 +170,10 @@ def test_local_chart_steps_turn_the_joint_about_its_own_axes():
     rng = np.random.default_rng(1)
     offsets = rng.integers(-3, 4, (50, len(stage.parameters))) * 5.0
     poses = step_locally(origin, offsets, joints)
+    from hiatrack.tracking.evaluate import joint_frames
+
+    np.testing.assert_array_equal(
+        step_locally(origin, offsets, joints, frames=joint_frames(origin, joints)), poses)
     untouched = [i for i in range(22) if i not in (6, 7, 8, 10, 11, 12)]
     np.testing.assert_array_equal(poses[:, untouched], np.repeat(origin[None], 50, 0)[:, untouched])
     names = list(stage.parameters)
