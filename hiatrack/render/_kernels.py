@@ -26,7 +26,13 @@ numba cannot be imported (the numpy path then runs instead), so that
     (same steps, same stopping rule) and the nearest shows (where several
     parts cover a pixel, those whose bounding box the ray enters beyond
     the nearest surface already found are skipped: Newton's result is
-    never nearer than the box entry, so the same part shows);
+    never nearer than the box entry, so the same part shows). Newton's
+    depth lies between the box entry and exit, so the depth intervals come
+    first: a part whose interval starts beyond the nearest end of another's
+    cannot show, and where one part is left it shows without Newton; a
+    contour test (below) whose two intervals do not overlap is decided by
+    them, and only the other tests find both depths (once per pixel). The
+    same parts show and the same tests come out as with every depth found;
   - contours: a pixel showing unit ``U`` is a contour pixel of ``U`` when a
     4-neighbour inside the image shows the background, or another unit
     whose surface there is farther
@@ -305,6 +311,17 @@ def _wanted_box(poly, group, want, rows):
     return X0, Y0, X1, Y1
 
 
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _depth(r, cc, X0, Y0, W, lab, places, surfaces, xn, yn, zb, zset):
+    """Depth of the part shown at window pixel ``(r, cc)``, found once."""
+    if not zset[r, cc]:
+        f = (r + Y0 - 1) * W + (cc + X0 - 1)
+        p = lab[r, cc]
+        zb[r, cc] = _front(surfaces[p], places[p], xn[f], yn[f])
+        zset[r, cc] = True
+    return zb[r, cc]
+
+
 @numba.njit(cache=True, error_model="numpy")
 def _one_view(poly, places, surfaces, group, same, want, W, H, xn, yn, rows, box, out):
     """Contour pixels ``(x, y, group)`` of one hypothesis in one camera
@@ -322,6 +339,9 @@ def _one_view(poly, places, surfaces, group, same, want, W, H, xn, yn, rows, box
     lab = np.full((Rw, Cw), -1, np.int8)
     # Depths are set (and read) only where two groups meet.
     zb = np.empty((Rw, Cw))
+    zset = np.zeros((Rw, Cw), np.bool_)
+    zlo = np.empty((Rw, Cw))              # the shown part's depth interval
+    zhi = np.empty((Rw, Cw))
     xl = np.empty(Rw, np.float64)  # spans of a part's rows in the window
     xr = np.empty(Rw, np.float64)
     entry = np.empty(P)                   # covering parts sorted by box entry
@@ -350,6 +370,13 @@ def _one_view(poly, places, surfaces, group, same, want, W, H, xn, yn, rows, box
     # one person: the elbow, the neck inside head and torso) the pixel shows
     # that group whichever part is in front, and no neighbour of another
     # group compares depths with it.
+    #
+    # Where they meet, each covering part's depth interval along the ray
+    # comes first: from its box entry to its box exit (the entry when the
+    # ray misses the box), which holds its Newton depth. A part whose
+    # interval starts beyond the nearest end of another's cannot show; when
+    # one part is left it shows, and its depth is found only if a contour
+    # test below cannot be decided by the intervals either (``zset``).
     for r in range(1, Rw - 1):
         for cc in range(1, Cw - 1):
             if pmask[r, cc] == 0:
@@ -362,27 +389,36 @@ def _one_view(poly, places, surfaces, group, same, want, W, H, xn, yn, rows, box
             bits = pmask[r, cc]
             best, best_p = np.inf, lab[r, cc]
             if (bits & (bits - 1)) == 0:          # one part
-                z = _front(surfaces[best_p], places[best_p], xn[f], yn[f])
-                if z < best:
-                    best = z
-                zb[r, cc] = best
+                ox, oy, oz, dx, dy, dz = _ray(places[best_p], xn[f], yn[f])
+                z0, z1 = _box_entry(surfaces[best_p], ox, oy, oz, dx, dy, dz)
+                zlo[r, cc], zhi[r, cc] = z0, (z1 if z1 > z0 else z0)
                 continue
-            # Several: the nearest box entries first; a part whose box the
-            # ray enters beyond the nearest surface found cannot show (its
-            # depth is at least its entry), ties to the lowest part index.
+            # Several: sorted by box entry (ties to the lowest part index),
+            # those that can show by their intervals.
             n = 0
+            near = np.inf
             for p in range(P):
                 if (bits >> p) & 1:
                     ox, oy, oz, dx, dy, dz = _ray(places[p], xn[f], yn[f])
                     ray[p, 0], ray[p, 1], ray[p, 2] = ox, oy, oz
                     ray[p, 3], ray[p, 4], ray[p, 5] = dx, dy, dz
                     z0, z1 = _box_entry(surfaces[p], ox, oy, oz, dx, dy, dz)
+                    near = min(near, z1 if z1 > z0 else z0)
                     k = n
                     while k > 0 and entry[k - 1] > z0:
                         entry[k], leave[k], cand[k] = entry[k - 1], leave[k - 1], cand[k - 1]
                         k -= 1
                     entry[k], leave[k], cand[k] = z0, z1, p
                     n += 1
+            while n > 1 and entry[n - 1] > near:
+                n -= 1
+            if n == 1:
+                p = cand[0]
+                lab[r, cc] = p
+                zlo[r, cc], zhi[r, cc] = entry[0], (leave[0] if leave[0] > entry[0] else entry[0])
+                continue
+            # Newton's method, nearest box entries first: a part whose box
+            # the ray enters beyond the nearest surface found cannot show.
             for k in range(n):
                 if entry[k] > best:
                     continue
@@ -392,6 +428,8 @@ def _one_view(poly, places, surfaces, group, same, want, W, H, xn, yn, rows, box
                 if z < best or (z == best and z < np.inf and p < best_p):
                     best, best_p = z, p
             zb[r, cc] = best
+            zlo[r, cc] = zhi[r, cc] = best
+            zset[r, cc] = True
             lab[r, cc] = best_p
     # Contours in row-major order.
     n_out = 0
@@ -405,7 +443,6 @@ def _one_view(poly, places, surfaces, group, same, want, W, H, xn, yn, rows, box
             if not want[u]:
                 continue
             x = cc + X0 - 1
-            z = zb[r, cc]
             edge = False
             for k in range(4):
                 qr, qc = r, cc
@@ -421,7 +458,20 @@ def _one_view(poly, places, surfaces, group, same, want, W, H, xn, yn, rows, box
                 if qy < 0 or qy >= H or qx < 0 or qx >= W:
                     continue
                 q = lab[qr, qc]
-                if q < 0 or (group[q] != u and zb[qr, qc] > z):
+                if q < 0:
+                    edge = True
+                    break
+                if group[q] == u:
+                    continue
+                # Is the neighbour's surface farther? By the intervals where
+                # they do not overlap, else by both depths.
+                if zhi[r, cc] < zlo[qr, qc]:
+                    edge = True
+                    break
+                if zlo[r, cc] >= zhi[qr, qc]:
+                    continue
+                if _depth(r, cc, X0, Y0, W, lab, places, surfaces, xn, yn, zb, zset) < \
+                        _depth(qr, qc, X0, Y0, W, lab, places, surfaces, xn, yn, zb, zset):
                     edge = True
                     break
             if edge:

@@ -156,9 +156,11 @@ def test_render_same_with_compiled_outlines(model, synth, monkeypatch):
 
 
 def test_front_depth_is_never_nearer_than_the_box_entry(synth):
-    """What the z-buffer's skipping of parts rests on: the depth Newton's
-    method returns is at least where the ray enters the part's box (random
-    placements of every part, rays through and beside it)."""
+    """What the z-buffer's skipping of parts and its depth intervals rest
+    on: the depth Newton's method returns is at least where the ray enters
+    the part's box, and at most where it leaves it (the entry when it
+    misses the box) (random placements of every part, rays through and
+    beside it)."""
     kern = compiled_kernels()
     surfaces, _ = synth._whole_static(1)
     rng = np.random.default_rng(8)
@@ -174,8 +176,8 @@ def test_front_depth_is_never_nearer_than_the_box_entry(synth):
             place = np.concatenate([R.ravel(), C])
             for xn, yn in rng.uniform(-0.3, 0.3, (20, 2)):
                 z = kern._front(s, place, xn, yn)
-                z0, _ = kern._box_entry(s, *kern._ray(place, xn, yn))
-                assert z >= z0
+                z0, z1 = kern._box_entry(s, *kern._ray(place, xn, yn))
+                assert z0 <= z <= max(z0, z1)
                 checked += 1
                 hits += z > z0
     assert checked == len(surfaces) * 800
