@@ -37,8 +37,10 @@ say so here; the pose vector keeps his order (elevation, abduction, twist).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import numbers
+import sys
 
 import numpy as np
 
@@ -52,6 +54,7 @@ from hiatrack.body.pose import (
     SHAPE_OF_PART,
 )
 from hiatrack.body.superquadric import SuperQuadric
+from hiatrack.compiled import load_kernels
 from hiatrack.errors import HiatrackError
 
 #: Left joint frame (columns: x lateral-left, y forward, z down) in the torso frame.
@@ -284,6 +287,34 @@ class BodyModel:
         only = None if limbs is None else {int(n) for n in limbs}
         if only is not None and not only <= {0, 1, 2, 3}:
             raise ValueError(f"limbs must be among 0..3, got {sorted(only)}")
+        flat = np.ascontiguousarray(poses.reshape(-1, N_POSE))
+        # The compiled kernels do the same operations pose by pose
+        # (hiatrack/body/_kernels.py): the same numbers. A few poses before
+        # any batch do not load numba (``hiatrack model export``).
+        few = len(flat) < 4 and "hiatrack.body._kernels" not in sys.modules
+        kern = None if few else load_kernels("hiatrack.body._kernels")
+        if kern is None:
+            return self._forward_numpy(poses, only)
+        offsets, lengths = self._skeleton_arrays
+        wanted = np.array([only is None or n in only for n in range(4)])
+        R, c, j = kern.forward_kinematics(flat, offsets, lengths, wanted)
+        batch = poses.shape[:-1]
+        return Kinematics(R.reshape(batch + R.shape[1:]), c.reshape(batch + c.shape[1:]),
+                          j.reshape(batch + j.shape[1:]))
+
+    @functools.cached_property
+    def _skeleton_arrays(self):
+        """Offsets (5, 3) and lengths (4,) of the compiled kinematics."""
+        sk = self.skeleton
+        offsets = np.array([sk.neck, np.add(sk.neck, sk.head), np.add(sk.neck, sk.neck_center),
+                            sk.shoulder, sk.hip], np.float64)
+        lengths = np.array([sk.upper_arm_length, sk.lower_arm_length, sk.upper_leg_length,
+                            sk.lower_leg_length], np.float64)
+        return offsets, lengths
+
+    def _forward_numpy(self, poses, only) -> Kinematics:
+        """:meth:`forward_kinematics` by numpy (``only``: a set of limbs or
+        None)."""
         sk = self.skeleton
         batch = poses.shape[:-1]
         root = poses[..., 0:3]
