@@ -6,10 +6,11 @@ This module imports numba at its top: import it only through
 returns None when numba cannot be imported; the numpy path then runs.
 
 :func:`forward_kinematics` does the numpy path's operations pose by pose.
-Numpy multiplies stacks of 3×3 matrices with fused multiply-adds,
-``fma(a₂, b₂, fma(a₁, b₁, a₀ b₀))`` per entry, and a stack of matrices by
-one vector as ``fma(a₂, v₂, fma(a₀, v₀, a₁ v₁))`` (measured: numpy 2.4 with
-its bundled OpenBLAS on this machine); :func:`_fma` is LLVM's exact fused
+Numpy multiplies stacks of 3×3 matrices with fused multiply-adds from
+zero, ``fma(a₂, b₂, fma(a₁, b₁, fma(a₀, b₀, 0)))`` per entry (so a zero
+entry is never −0), and a stack of matrices by one vector as ``fma(a₂, v₂,
+fma(a₀, v₀, fma(a₁, v₁, 0)))`` (measured: numpy 2.4 with its bundled
+OpenBLAS on this machine); :func:`_fma` is LLVM's exact fused
 multiply-add, so where numpy does that the results are the same to the bit
 (``tests/body/test_kernels.py``). Where a numpy build sums in another order
 the two differ by rounding only.
@@ -64,7 +65,7 @@ def _matmul(A, B, out):
     """``A @ B`` of 3×3 matrices as numpy's stacked matmul sums."""
     for i in range(3):
         for j in range(3):
-            out[i, j] = _fma(A[i, 2], B[2, j], _fma(A[i, 1], B[1, j], A[i, 0] * B[0, j]))
+            out[i, j] = _fma(A[i, 2], B[2, j], _fma(A[i, 1], B[1, j], _fma(A[i, 0], B[0, j], 0.0)))
 
 
 @numba.njit(cache=True, inline="always")
@@ -72,7 +73,7 @@ def _matvec(A, v, out):
     """``A @ v`` of a 3×3 matrix and a 3-vector as numpy's stacked matmul
     by one vector sums."""
     for i in range(3):
-        out[i] = _fma(A[i, 2], v[2], _fma(A[i, 0], v[0], A[i, 1] * v[1]))
+        out[i] = _fma(A[i, 2], v[2], _fma(A[i, 0], v[0], _fma(A[i, 1], v[1], 0.0)))
 
 
 @numba.njit(cache=True)

@@ -27,6 +27,7 @@ from __future__ import annotations
 import numpy as np
 
 from hiatrack.body.pose import N_PARTS, N_POSE, POSE_INDEX, POSE_NAMES, UNIT_NAMES
+from hiatrack.compiled import load_kernels
 from hiatrack.imaging.score import score_changed
 from hiatrack.tracking.config import unit_of_parameter
 
@@ -115,12 +116,32 @@ def step_locally(origin, offsets, joints, *, frames=None) -> np.ndarray:
         parameters untouched).
     """
     from hiatrack.body.euler import matrix_to_euler_zyz
-    from hiatrack.geometry import rodrigues_to_matrix
 
     offsets = np.atleast_2d(offsets)
-    out = np.repeat(np.asarray(origin, np.float64)[None], len(offsets), axis=0)
     if frames is None:
         frames = joint_frames(origin, joints)
+    kern = load_kernels("hiatrack.tracking._kernels")
+    if kern is None or not joints:
+        return _step_locally_numpy(origin, offsets, joints, frames)
+    # The same matrices as the numpy path (hiatrack/tracking/_kernels.py).
+    # Their angles joint by joint, as there: numpy's SIMD arctan2 can round
+    # an element differently in a longer array.
+    out = np.repeat(np.asarray(origin, np.float64)[None], len(offsets), axis=0)
+    E = kern.chart_rotations(np.ascontiguousarray(offsets, np.float64),
+                             np.array([cols for cols, _ in joints], np.int64),
+                             np.array(frames, np.float64))
+    for (_, (e, a, t)), E_joint in zip(joints, E):
+        phi, theta, psi = matrix_to_euler_zyz(E_joint.copy())
+        out[:, a], out[:, e], out[:, t] = np.degrees(phi), np.degrees(theta), np.degrees(psi)
+    return out
+
+
+def _step_locally_numpy(origin, offsets, joints, frames) -> np.ndarray:
+    """:func:`step_locally` by numpy, joint by joint."""
+    from hiatrack.body.euler import matrix_to_euler_zyz
+    from hiatrack.geometry import rodrigues_to_matrix
+
+    out = np.repeat(np.asarray(origin, np.float64)[None], len(offsets), axis=0)
     for (cols, (e, a, t)), E0 in zip(joints, frames):
         delta = np.zeros((len(offsets), 3))
         delta[:, 1] = offsets[:, cols[0]]
