@@ -123,16 +123,17 @@ def step_locally(origin, offsets, joints, *, frames=None) -> np.ndarray:
     kern = load_kernels("hiatrack.tracking._kernels")
     if kern is None or not joints:
         return _step_locally_numpy(origin, offsets, joints, frames)
-    # The same matrices as the numpy path (hiatrack/tracking/_kernels.py).
-    # Their angles joint by joint, as there: numpy's SIMD arctan2 can round
-    # an element differently in a longer array.
+    # The same matrices as the numpy path (hiatrack/tracking/_kernels.py);
+    # every joint's angles in one call.
     out = np.repeat(np.asarray(origin, np.float64)[None], len(offsets), axis=0)
     E = kern.chart_rotations(np.ascontiguousarray(offsets, np.float64),
                              np.array([cols for cols, _ in joints], np.int64),
                              np.array(frames, np.float64))
-    for (_, (e, a, t)), E_joint in zip(joints, E):
-        phi, theta, psi = matrix_to_euler_zyz(E_joint.copy())
-        out[:, a], out[:, e], out[:, t] = np.degrees(phi), np.degrees(theta), np.degrees(psi)
+    phi, theta, psi = matrix_to_euler_zyz(E)
+    triples = np.array([triple for _, triple in joints])
+    out[:, triples[:, 1]] = np.degrees(phi).T
+    out[:, triples[:, 0]] = np.degrees(theta).T
+    out[:, triples[:, 2]] = np.degrees(psi).T
     return out
 
 
