@@ -56,6 +56,10 @@ LEG_GRID = {"hip_elevation": (0, 15, 30, 45, 60, 90),
 #: Facing candidates: the twist scan's best turned by these (degrees).
 FACING_TURNS = (0.0, 45.0, 90.0, 135.0, 180.0, 225.0, 270.0, 315.0)
 
+#: Hypotheses per call of the synthesis when scoring candidates (bounds the
+#: kernel's inputs: 64 hypotheses in 4 cameras hold about 5 MB of outlines).
+_CHUNK = 64
+
 
 @dataclasses.dataclass(frozen=True)
 class Bootstrap:
@@ -157,11 +161,18 @@ def bootstrap_person(analyses, cameras, model, synth, scene, *, person: int = 0,
         evaluations += len(hyp)
         base = others.copy()
         base[person] = hyp[0]
-        if units is None:
-            views = synth.render_changed(base, person, unit, hyp)
-            return score_changed(views, scene, person, UNIT_NAMES.index(unit), chamfer).total
-        views = synth.render_changed_units(base, person, 0, hyp, units=units)
-        return sum(score_changed(views[u], scene, person, u, chamfer).total for u in units)
+        out = []
+        for at in range(0, len(hyp), _CHUNK):     # the compiled synthesis, in chunks
+            part = hyp[at:at + _CHUNK]
+            if units is None:
+                u = UNIT_NAMES.index(unit)
+                views = synth.render_whole(base, person, part, unit=u)
+                out.append(score_changed(views[u], scene, person, u, chamfer).total)
+            else:
+                views = synth.render_whole(base, person, part, units=units)
+                out.append(sum(score_changed(views[u], scene, person, u, chamfer).total
+                               for u in units))
+        return np.concatenate(out)
 
     # Torso twist over the full circle, limbs at rest.
     twists = np.arange(-180.0, 180.0, 15.0)
