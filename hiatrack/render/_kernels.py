@@ -312,12 +312,16 @@ def _wanted_box(poly, group, want, rows):
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
-def _depth(r, cc, X0, Y0, W, lab, places, surfaces, xn, yn, zb, zset):
-    """Depth of the part shown at window pixel ``(r, cc)``, found once."""
+def _depth(r, cc, X0, Y0, W, lab, places, surfaces, xn, yn, zb, zset, zlo, zhi):
+    """Depth of the part shown at window pixel ``(r, cc)``, found once:
+    :func:`_front` from the box interval ``zlo, zhi`` already found there
+    (``zhi == zlo`` where the ray misses the box, which :func:`_newton`
+    then returns, as :func:`_front` does)."""
     if not zset[r, cc]:
         f = (r + Y0 - 1) * W + (cc + X0 - 1)
         p = lab[r, cc]
-        zb[r, cc] = _front(surfaces[p], places[p], xn[f], yn[f])
+        ox, oy, oz, dx, dy, dz = _ray(places[p], xn[f], yn[f])
+        zb[r, cc] = _newton(surfaces[p], ox, oy, oz, dx, dy, dz, zlo[r, cc], zhi[r, cc])
         zset[r, cc] = True
     return zb[r, cc]
 
@@ -470,8 +474,9 @@ def _one_view(poly, places, surfaces, group, same, want, W, H, xn, yn, rows, box
                     break
                 if zlo[r, cc] >= zhi[qr, qc]:
                     continue
-                if _depth(r, cc, X0, Y0, W, lab, places, surfaces, xn, yn, zb, zset) < \
-                        _depth(qr, qc, X0, Y0, W, lab, places, surfaces, xn, yn, zb, zset):
+                z = _depth(r, cc, X0, Y0, W, lab, places, surfaces, xn, yn, zb, zset, zlo, zhi)
+                zq = _depth(qr, qc, X0, Y0, W, lab, places, surfaces, xn, yn, zb, zset, zlo, zhi)
+                if z < zq:
                     edge = True
                     break
             if edge:
