@@ -435,16 +435,27 @@ def _one_view(poly, places, surfaces, group, same, want, W, H, xn, yn, rows, box
             zlo[r, cc] = zhi[r, cc] = best
             zset[r, cc] = True
             lab[r, cc] = best_p
-    # Contours in row-major order.
+    # Contours in row-major order. A pixel whose 4 neighbours show its own
+    # group is no contour pixel (the window's border rows and columns are in
+    # the image unless the window touches its edge).
+    gimg = np.full((Rw, Cw), -1, np.int64)
+    for r in range(1, Rw - 1):
+        for cc in range(1, Cw - 1):
+            p = lab[r, cc]
+            if p >= 0:
+                gimg[r, cc] = group[p]
+    inside = Y0 >= 1 and X0 >= 1 and Y1 <= H - 2 and X1 <= W - 2
     n_out = 0
     for r in range(1, Rw - 1):
         y = r + Y0 - 1
         for cc in range(1, Cw - 1):
-            p = lab[r, cc]
-            if p < 0:
+            u = gimg[r, cc]
+            if u < 0:
                 continue
-            u = group[p]
             if not want[u]:
+                continue
+            if (inside and gimg[r - 1, cc] == u and gimg[r + 1, cc] == u
+                    and gimg[r, cc - 1] == u and gimg[r, cc + 1] == u):
                 continue
             x = cc + X0 - 1
             edge = False
