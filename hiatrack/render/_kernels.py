@@ -263,16 +263,17 @@ def _spans(poly, n_vert, y_lo, n_rows, W, H, xl, xr):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _window(poly, W, H, rows):
+def _window(poly, W, H, rows, nv):
     """Rows of each polygon (P, 2) -> ``rows`` (``y_lo > y_hi``: not drawn)
     and the inclusive pixel box over them all ``(X0, Y0, X1, Y1)``
-    (``X1 < X0`` when nothing is drawn)."""
+    (``X1 < X0`` when nothing is drawn); polygon ``p``'s vertices are
+    ``poly[p, :nv[p]]``."""
     X0, Y0, X1, Y1 = W, H, -1, -1
     for p in range(poly.shape[0]):
         rows[p, 0], rows[p, 1] = 0, -1
         ok = True
         ymin, ymax, xmin, xmax = np.inf, -np.inf, np.inf, -np.inf
-        for k in range(poly.shape[1]):
+        for k in range(nv[p]):
             x, y = poly[p, k, 0], poly[p, k, 1]
             if not (math.isfinite(x) and math.isfinite(y)):
                 ok = False
@@ -295,15 +296,16 @@ def _window(poly, W, H, rows):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _wanted_box(poly, group, want, rows):
+def _wanted_box(poly, group, want, rows, nv):
     """Inclusive pixel box ``(X0, Y0, X1, Y1)`` of the polygons of the
-    wanted groups (rows from :func:`_window`; ``X1 < X0``: none drawn)."""
+    wanted groups (rows and vertex counts from :func:`_window`; ``X1 <
+    X0``: none drawn)."""
     X0, Y0, X1, Y1 = 1 << 30, 1 << 30, -1, -1
     for p in range(poly.shape[0]):
         if not want[group[p]] or rows[p, 1] < rows[p, 0]:
             continue
         Y0, Y1 = min(Y0, rows[p, 0]), max(Y1, rows[p, 1])
-        for k in range(poly.shape[1]):
+        for k in range(nv[p]):
             X0 = min(X0, int(math.ceil(poly[p, k, 0])))
             X1 = max(X1, int(math.floor(poly[p, k, 0])))
     if Y1 < Y0:
@@ -327,7 +329,7 @@ def _depth(r, cc, X0, Y0, W, lab, places, surfaces, xn, yn, zb, zset, zlo, zhi):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _one_view(poly, places, surfaces, group, same, want, W, H, xn, yn, rows, box, out):
+def _one_view(poly, places, surfaces, group, same, want, W, H, xn, yn, rows, nv, box, out):
     """Contour pixels ``(x, y, group)`` of one hypothesis in one camera
     into ``out``; returns how many. Only the pixels of ``box`` are drawn:
     it must hold every pixel of the wanted groups and 2 more around them
@@ -357,7 +359,7 @@ def _one_view(poly, places, surfaces, group, same, want, W, H, xn, yn, rows, box
         if y_hi < y_lo:
             continue
         n_rows = y_hi - y_lo + 1
-        _spans(poly[p], poly.shape[1], y_lo, n_rows, W, H, xl, xr)
+        _spans(poly[p], nv[p], y_lo, n_rows, W, H, xl, xr)
         pb = np.int64(1) << p
         for i in range(n_rows):
             cl = max(math.ceil(min(max(xl[i], -1.0), float(W))), 0.0, float(X0))
@@ -498,8 +500,23 @@ def _one_view(poly, places, surfaces, group, same, want, W, H, xn, yn, rows, box
     return n_out
 
 
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _take_polygon(src, dst, nv, p):
+    """``src`` (V', 2) into ``dst[p]`` without the copies of its last vertex
+    that pad it (they add nothing to its box, its area or its edges);
+    ``nv[p]`` its vertices."""
+    k = src.shape[0] - 1
+    while k > 0 and src[k, 0] == src[k - 1, 0] and src[k, 1] == src[k - 1, 1]:
+        k -= 1
+    for i in range(k + 1):
+        dst[p, i, 0] = src[i, 0]
+        dst[p, i, 1] = src[i, 1]
+    nv[p] = k + 1
+
+
 @numba.njit(cache=True, error_model="numpy")
-def whole_contours(poly, places, surfaces, group, want, W, H, xn, yn):
+def whole_contours(poly, places, index, still_poly, still_places, still_index, surfaces, group,
+                   want, W, H, xn, yn):
     """Occluding contours of the wanted groups for a batch of hypotheses
     in several cameras of one image size.
 
@@ -510,13 +527,18 @@ def whole_contours(poly, places, surfaces, group, want, W, H, xn, yn):
 
     Parameters
     ----------
-    poly : (C, B, P, V, 2) float64
-        Silhouette polygons (pixels) of every part instance (P <= 63) of
-        every hypothesis in every camera, each padded by repeating its last
-        vertex; a polygon holding NaN is not drawn.
-    places : (C, B, P, 12) float64
+    poly : (C, B, M, V, 2) float64
+        Silhouette polygons (pixels) of the parts that move, in every
+        hypothesis and camera, each padded by repeating its last vertex; a
+        polygon holding NaN is not drawn.
+    places : (C, B, M, 12) float64
         Part -> camera rotation (row-major) and camera centre in the part
         frame, per instance.
+    index : (M,) int64
+        The part (row of ``surfaces``) of each.
+    still_poly, still_places, still_index : (C, S, V', 2), (C, S, 12), (S,)
+        The same of the parts that are the same in every hypothesis; every
+        part is in ``index`` or in ``still_index`` (P = M + S <= 63).
     surfaces : (P, 12) float64
         Surface rows of the parts (:data:`N_SURFACE` columns).
     group : (P,) int64
@@ -535,8 +557,12 @@ def whole_contours(poly, places, surfaces, group, want, W, H, xn, yn):
     counts : (C, B) int64
         Points of each camera and hypothesis.
     """
-    C, B, P = poly.shape[0], poly.shape[1], poly.shape[2]
+    C, B, M = poly.shape[0], poly.shape[1], poly.shape[2]
+    P = surfaces.shape[0]
     n = C * B
+    # One hypothesis' polygons and placements in one camera.
+    cur = np.empty((P, max(poly.shape[3], still_poly.shape[2]), 2))
+    cur_places = np.empty((P, 12))
     # Parts of each part's group, as bits: a pixel's 4-neighbourhood holds
     # two groups when its parts are not all in the first one's.
     same = np.zeros(P, np.int64)
@@ -545,18 +571,26 @@ def whole_contours(poly, places, surfaces, group, want, W, H, xn, yn):
             if group[k] == group[p]:
                 same[p] |= np.int64(1) << k
     rows = np.empty((P, 2), np.int64)
+    nv = np.empty(P, np.int64)
     box = np.empty(4, np.int64)
     counts = np.zeros(n, np.int64)
     out = np.empty((4096, 3), np.int32)
     n_out = 0
     for it in range(n):
         ci, bi = it // B, it % B
-        X0, Y0, X1, Y1 = _window(poly[ci, bi], W, H, rows)
+        for j in range(M):
+            _take_polygon(poly[ci, bi, j], cur, nv, index[j])
+            cur_places[index[j]] = places[ci, bi, j]
+        if bi == 0:
+            for j in range(still_index.size):
+                _take_polygon(still_poly[ci, j], cur, nv, still_index[j])
+                cur_places[still_index[j]] = still_places[ci, j]
+        X0, Y0, X1, Y1 = _window(cur, W, H, rows, nv)
         if X1 < X0:
             continue
         # Only around the wanted groups' parts (a limb's hypotheses: the
         # limb, not the whole person).
-        x0, y0, x1, y1 = _wanted_box(poly[ci, bi], group, want, rows)
+        x0, y0, x1, y1 = _wanted_box(cur, group, want, rows, nv)
         if x1 < x0:
             continue
         X0, Y0 = max(X0, x0 - 2), max(Y0, y0 - 2)
@@ -567,8 +601,8 @@ def whole_contours(poly, places, surfaces, group, want, W, H, xn, yn):
             grown = np.empty((max(need, 2 * out.shape[0]), 3), np.int32)
             grown[:n_out] = out[:n_out]
             out = grown
-        counts[it] = _one_view(poly[ci, bi], places[ci, bi], surfaces, group, same, want, W, H,
-                               xn[ci], yn[ci], rows, box, out[n_out:])
+        counts[it] = _one_view(cur, cur_places, surfaces, group, same, want, W, H,
+                               xn[ci], yn[ci], rows, nv, box, out[n_out:])
         n_out += counts[it]
     out = out[:n_out]
     return out, counts.reshape(C, B)

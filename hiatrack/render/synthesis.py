@@ -107,6 +107,9 @@ NEAR_MM = 1.0
 #: (part, placement) outlines of parts that do not move kept by ``render_whole``
 #: (64 bases' worth).
 _STILL_OUTLINES = 64 * N_PARTS
+#: Sets of still parts' outlines kept assembled by ``render_whole`` (a stage's
+#: children of one unit share them).
+_STILL_SETS = 32
 #: Poses whose forward kinematics render_whole keeps (per Synthesizer).
 _KEPT_KINEMATICS = 256
 
@@ -1532,15 +1535,17 @@ class Synthesizer:
         mv = np.array([person * N_PARTS + k for k in moved])
         moving = set(mv.tolist())
         still = np.array([g for g in range(P) if g not in moving], np.int64)
+        # The moving parts (in the order of ``mv``) and the still ones,
+        # which the kernel takes once for every hypothesis.
         jobs = self._whole_inputs(kin.rotations[:, list(moved)], kin.centers[:, list(moved)], mv)
-        if still.size:
-            jobs += self._still_inputs(R.reshape(P, 3, 3)[still], c.reshape(P, 3)[still], still)
         n_cam = len(self._cams)
         V = max(poly.shape[3] for _, poly, _ in jobs)
-        polys = np.empty((n_cam, B, P, V, 2))
-        places = np.empty((n_cam, B, P, 12))
+        polys = np.empty((n_cam, B, len(mv), V, 2))
+        places = np.empty((n_cam, B, len(mv), 12))
         for index, poly, place in jobs:
-            kern.put_parts(polys, places, index, poly, place)
+            kern.put_parts(polys, places, np.searchsorted(mv, index), poly, place)
+        s_poly, s_place = self._still_inputs(R.reshape(P, 3, 3)[still], c.reshape(P, 3)[still],
+                                             still)
         surf, group = self._whole_static(K)
         want = np.zeros(K * N_UNITS, bool)
         groups = np.array([person * N_UNITS + u for u in units], np.int64)
@@ -1555,8 +1560,9 @@ class Synthesizer:
                 self._kernel_cache[key] = tuple(np.stack([self._rays[ci][i] for ci in cams])
                                               for i in (0, 1))
             xn, yn = self._kernel_cache[key]
-            pts, counts = kern.whole_contours(polys[cams], places[cams], surf, group, want, W, H,
-                                              xn, yn)
+            sel = slice(None) if len(cams) == n_cam else cams
+            pts, counts = kern.whole_contours(polys[sel], places[sel], mv, s_poly[sel],
+                                              s_place[sel], still, surf, group, want, W, H, xn, yn)
             xy, offsets = kern.split_groups(pts, counts, groups)
             for j, ci in enumerate(cams):
                 for k, u in enumerate(units):
@@ -1580,26 +1586,44 @@ class Synthesizer:
         return self._kernel_cache[key]
 
     def _still_inputs(self, R, c, parts):
-        """:meth:`_whole_inputs` of parts that do not move (R (M, 3, 3), c
-        (M, 3)), one job per part, its polygon (n_cam, 1, 1, V, 2) the
-        same in every hypothesis; the outlines of the last
-        ``_STILL_OUTLINES`` (part, placement) pairs kept (a search's
-        successive parents share most parts' placements)."""
+        """Polygons (n_cam, M, V, 2) and placements (n_cam, M, 12) of parts
+        that do not move (R (M, 3, 3), c (M, 3); ``parts`` (M,) their
+        global indices), as :meth:`_whole_inputs` computes them, each
+        polygon padded by repeating its last vertex; the outlines of the
+        last ``_STILL_OUTLINES`` (part, placement) pairs kept (a search's
+        successive parents share most parts' placements), and the last
+        ``_STILL_SETS`` sets of them assembled."""
+        n_cam = len(self._cams)
+        if not len(parts):
+            return np.empty((n_cam, 0, 1, 2)), np.empty((n_cam, 0, 12))
         cache = self._kernel_cache.setdefault("still", {})
-        keys = [(int(g), R[j].tobytes(), c[j].tobytes()) for j, g in enumerate(parts)]
+        sets = self._kernel_cache.setdefault("still sets", {})
+        keys = tuple((int(g), R[j].tobytes(), c[j].tobytes()) for j, g in enumerate(parts))
+        hit = sets.get(keys)
+        if hit is not None:
+            return hit
         got = [cache.get(key) for key in keys]
-        todo = [j for j, hit in enumerate(got) if hit is None]
+        todo = [j for j, one in enumerate(got) if one is None]
         if todo:
             at = {int(parts[j]): j for j in todo}
             for index, poly, place in self._whole_inputs(R[todo][None], c[todo][None],
                                                          parts[todo]):
                 for i, g in enumerate(index):
                     j = at[int(g)]
-                    got[j] = (index[i:i + 1], poly[:, :, i:i + 1], place[:, :, i:i + 1])
+                    got[j] = (poly[:, 0, i], place[:, 0, i])
                     if len(cache) >= _STILL_OUTLINES:
                         cache.pop(next(iter(cache)))
                     cache[keys[j]] = got[j]
-        return got
+        V = max(poly.shape[1] for poly, _ in got)
+        polys = np.empty((n_cam, len(got), V, 2))
+        for j, (poly, _) in enumerate(got):
+            polys[:, j, :poly.shape[1]] = poly
+            polys[:, j, poly.shape[1]:] = poly[:, -1:]
+        out = (polys, np.stack([place for _, place in got], axis=1))
+        if len(sets) >= _STILL_SETS:
+            sets.pop(next(iter(sets)))
+        sets[keys] = out
+        return out
 
     def _whole_inputs(self, R, c, parts):
         """Polygons and placements of part instances, as a list of jobs
