@@ -1,6 +1,7 @@
 """Compiled (numba) scoring kernels: ``DD̄(S, M)``'s distances for a batch
 of hypotheses, and both terms of eq. 3.10 in one call
-(:func:`hiatrack.imaging.score.camera_terms`).
+(:func:`hiatrack.imaging.score.camera_terms`), and that for every camera
+at once (:func:`camera_batch_terms`).
 
 This module imports numba at its top: import it only through
 :func:`hiatrack.imaging.score.compiled_scoring`, which returns None when
@@ -159,6 +160,26 @@ def chamfer_terms(model_points, offsets, scene_points, scene_map, theta, k_sigma
     dd_scene = np.full((n_hyp, n_scene), np.inf)
     scene_distances(mx, my, offsets, sx, sy, theta, dd_scene)
     robust_means(dd_scene.ravel(), np.arange(n_hyp + 1) * n_scene, theta, k_sigma, scene_term)
+
+
+@numba.njit(cache=True)
+def camera_batch_terms(points, offsets, scene_points, scene_maps, theta, k_sigma, model_term,
+                       scene_term):
+    """:func:`chamfer_terms` of every camera in one call.
+
+    ``points`` (P, 2) int: contour pixels, camera ``c``'s of hypothesis
+    ``h`` at ``offsets[c, h]:offsets[c, h + 1]`` (``offsets`` (C, N + 1)
+    int64, each row ascending); ``scene_points`` and ``scene_maps``: tuples
+    of C arrays (S_c, 2) int and (H, W) float32; fills ``model_term`` and
+    ``scene_term`` (C, N) float64."""
+    C, n1 = offsets.shape
+    local = np.empty(n1, np.int64)
+    for c in range(C):
+        a = offsets[c, 0]
+        for h in range(n1):
+            local[h] = offsets[c, h] - a
+        chamfer_terms(points[a:offsets[c, n1 - 1]], local, scene_points[c], scene_maps[c], theta,
+                      k_sigma, model_term[c], scene_term[c])
 
 
 @numba.njit(cache=True)

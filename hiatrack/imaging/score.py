@@ -100,6 +100,16 @@ class SceneEdges:
                                   metric=self.metric)
         return self._maps[key]
 
+    def camera_tuples(self, person: int, unit: int) -> tuple:
+        """The unit's scene points and distance maps in every camera, as two
+        tuples (:func:`score_points`)."""
+        key = ("tuples", person, unit)
+        if key not in self._maps:
+            self._maps[key] = (tuple(self.points[c][person][unit] for c in range(self.n_cameras)),
+                               tuple(self.distance_map(c, person, unit)
+                                     for c in range(self.n_cameras)))
+        return self._maps[key]
+
 
 @dataclasses.dataclass(frozen=True)
 class HypothesisScores:
@@ -169,6 +179,60 @@ def score_changed(views, scene: SceneEdges, person: int, unit: int,
     if aggregate == "mean":
         total = total / max(len(views), 1)
     return HypothesisScores(total, per_camera, model_term, scene_term)
+
+
+def score_points(points, offsets, scene: SceneEdges, person: int, units,
+                 config: ChamferConfig = DEFAULT_CHAMFER) -> np.ndarray:
+    """:func:`score_changed`'s totals (``aggregate="sum"``) of several units
+    from their contour pixels unsplit
+    (:meth:`~hiatrack.render.synthesis.Synthesizer.whole_points`).
+
+    Parameters
+    ----------
+    points : (P, 2) int32
+        Contour pixels ``(x, y)``.
+    offsets : (C, U, N + 1) int64
+        ``points[offsets[c, k, h]:offsets[c, k, h + 1]]`` are unit
+        ``units[k]``'s pixels of hypothesis ``h`` in camera ``c``.
+    scene : SceneEdges
+    person : int
+    units : sequence of int
+    config : ChamferConfig
+
+    Returns
+    -------
+    (N, U) float64
+        Per hypothesis and unit, the sum over cameras of the undirected
+        chamfer distance (the same numbers as :func:`score_changed`).
+    """
+    offsets = np.asarray(offsets, np.int64)
+    n_cam, n_units, n1 = offsets.shape
+    if n_cam != scene.n_cameras:
+        raise HiatrackError(f"score: {n_cam} views for {scene.n_cameras} cameras")
+    kernels = compiled_scoring()
+    out = np.empty((n1 - 1, n_units))
+    for k, unit in enumerate(units):
+        if kernels is None or config.threshold is None:
+            views = [_PointsView(points[offsets[c, k, 0]:offsets[c, k, -1]],
+                                 offsets[c, k] - offsets[c, k, 0]) for c in range(n_cam)]
+            out[:, k] = score_changed(views, scene, person, int(unit), config).total
+            continue
+        model_term, scene_term = np.empty((n_cam, n1 - 1)), np.empty((n_cam, n1 - 1))
+        scene_points, scene_maps = scene.camera_tuples(person, int(unit))
+        kernels.camera_batch_terms(points, np.ascontiguousarray(offsets[:, k]), scene_points,
+                                   scene_maps, float(config.threshold), float(config.k_sigma),
+                                   model_term, scene_term)
+        out[:, k] = (0.5 * (model_term + scene_term)).sum(axis=0)
+    return out
+
+
+@dataclasses.dataclass(frozen=True)
+class _PointsView:
+    """What :func:`score_changed` reads of a view: its contour pixels and
+    their offsets."""
+
+    points: np.ndarray
+    offsets: np.ndarray
 
 
 def camera_terms(model_points, offsets, scene_points, scene_map,

@@ -1522,9 +1522,41 @@ class Synthesizer:
         if units is None:
             whole = unit == 0 or unit == UNIT_NAMES[0]
             units = tuple(range(N_UNITS)) if whole else (unit,)
+        got = self.whole_points(base_poses, person, hypotheses, units, unit=unit)
+        if got is None:
+            return self.render_changed_units(base_poses, person, unit, hypotheses, units=units)
+        xy, offsets, units = got
+        out = {u: [] for u in units}
+        for ci, cam in enumerate(self._cams):
+            for k, u in enumerate(units):
+                at = offsets[ci, k]
+                out[u].append(ChangedView(cam.name, tuple(cam.size), xy[at[0]:at[-1]],
+                                          at - at[0]))
+        return out
+
+    def whole_points(self, base_poses, person: int, hypotheses, units, *, unit=0):
+        """:meth:`render_whole`'s contour pixels, not split into views.
+
+        Parameters
+        ----------
+        base_poses, person, hypotheses, unit
+            As :meth:`render_whole`.
+        units : sequence of int or str
+            Units whose contours to return.
+
+        Returns
+        -------
+        (xy, offsets, units) or None
+            ``xy`` (N, 2) int32 pixels ``(x, y)``; ``offsets`` (n_cam, U,
+            B + 1) int64: ``xy[offsets[c, k, h]:offsets[c, k, h + 1]]`` are
+            unit ``units[k]``'s pixels of hypothesis ``h`` in camera ``c``,
+            in row-major order; ``units`` the unit indices. None without
+            numba, or with more than 5 people
+            (:meth:`render_changed_units` then).
+        """
         kern = compiled_kernels()
         if kern is None or len(self._check_poses(base_poses)) * N_PARTS > 63:
-            return self.render_changed_units(base_poses, person, unit, hypotheses, units=units)
+            return None
         base, unit, moved, units, hyp = self._unit_request(base_poses, person, unit, hypotheses,
                                                            units)
         K = len(base)
@@ -1550,9 +1582,9 @@ class Synthesizer:
         want = np.zeros(K * N_UNITS, bool)
         groups = np.array([person * N_UNITS + u for u in units], np.int64)
         want[groups] = True
-        out = {u: [] for u in units}
         sizes = {cam.size for cam in self._cams}
         runs = ([list(range(n_cam))] if len(sizes) == 1 else [[ci] for ci in range(n_cam)])
+        parts = []
         for cams in runs:
             W, H = self._cams[cams[0]].size
             key = ("rays", tuple(cams))
@@ -1563,13 +1595,14 @@ class Synthesizer:
             sel = slice(None) if len(cams) == n_cam else cams
             pts, counts = kern.whole_contours(polys[sel], places[sel], mv, s_poly[sel],
                                               s_place[sel], still, surf, group, want, W, H, xn, yn)
-            xy, offsets = kern.split_groups(pts, counts, groups)
-            for j, ci in enumerate(cams):
-                for k, u in enumerate(units):
-                    at = offsets[j, k]
-                    out[u].append(ChangedView(self._cams[ci].name, (W, H), xy[at[0]:at[-1]],
-                                              at - at[0]))
-        return out
+            parts.append(kern.split_groups(pts, counts, groups))
+        if len(parts) == 1:
+            xy, offsets = parts[0]
+            return xy, offsets, units
+        # One run per camera: their pixels one after the other.
+        shift = np.cumsum([0] + [len(xy) for xy, _ in parts[:-1]])
+        return (np.concatenate([xy for xy, _ in parts]),
+                np.concatenate([off + at for (_, off), at in zip(parts, shift)]), units)
 
     def _whole_static(self, K):
         """Surface rows (K*11, 12) and groups ``person * 5 + unit`` (K*11,)

@@ -28,7 +28,7 @@ import numpy as np
 
 from hiatrack.body.pose import N_PARTS, N_POSE, POSE_INDEX, POSE_NAMES, UNIT_NAMES
 from hiatrack.compiled import load_kernels
-from hiatrack.imaging.score import score_changed
+from hiatrack.imaging.score import score_changed, score_points
 from hiatrack.tracking.config import unit_of_parameter
 
 N_UNITS = len(UNIT_NAMES)
@@ -163,12 +163,18 @@ def joint_frames(origin, joints) -> list:
             for _, (e, a, t) in joints]
 
 
-def unit_scores(synth, scene, poses, person, hypotheses, units, chamfer) -> np.ndarray:
-    """(N, len(units)) scores of whole-person hypotheses, per unit (sum over
-    cameras of the undirected chamfer distance, px), every hypothesis
-    synthesized in full (``Synthesizer.render_whole``)."""
+def unit_scores(synth, scene, poses, person, hypotheses, units, chamfer, *,
+                unit: int = 0) -> np.ndarray:
+    """(N, len(units)) scores of hypotheses of one unit (default the whole
+    person), per unit of ``units`` (sum over cameras of the undirected
+    chamfer distance, px), every part redrawn per hypothesis
+    (``Synthesizer.whole_points``, or ``render_whole`` without numba)."""
     hypotheses = np.atleast_2d(hypotheses)
-    views = synth.render_whole(poses, person, hypotheses, units=units)
+    got = synth.whole_points(poses, person, hypotheses, units, unit=unit)
+    if got is not None:
+        xy, offsets, units = got
+        return score_points(xy, offsets, scene, person, units, chamfer)
+    views = synth.render_whole(poses, person, hypotheses, units=units, unit=unit)
     return np.stack([score_changed(views[u], scene, person, u, chamfer).total for u in units],
                     axis=1)
 
@@ -280,10 +286,10 @@ class StageEvaluator:
                     per_unit[sel] = unit_scores(self.synth, self.scene, base, self.person,
                                                 hyp[sel], self.units, self.chamfer)
                 else:
-                    views = self.synth.render_whole(base, self.person, hyp[sel], unit=int(u))
                     col = self.units.index(int(u))
-                    per_unit[sel, col] = score_changed(views[int(u)], self.scene, self.person,
-                                                       int(u), self.chamfer).total
+                    per_unit[sel, col] = unit_scores(self.synth, self.scene, base, self.person,
+                                                     hyp[sel], (int(u),), self.chamfer,
+                                                     unit=int(u))[:, 0]
         for c, s in zip(children, per_unit):
             self._scores[c.tobytes()] = s
         return per_unit.sum(axis=1)

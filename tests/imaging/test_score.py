@@ -9,7 +9,8 @@ import pytest
 from hiatrack.body.pose import POSE_INDEX, UNIT_NAMES
 from hiatrack.errors import HiatrackError
 from hiatrack.imaging.chamfer import ChamferConfig, undirected_chamfer
-from hiatrack.imaging.score import SceneEdges, camera_terms, score_changed
+from hiatrack.imaging import score as score_module
+from hiatrack.imaging.score import SceneEdges, camera_terms, score_changed, score_points
 from tests.imaging.conftest import load_recording
 
 
@@ -173,3 +174,40 @@ def test_compiled_terms_reject_contour_pixels_outside_the_map():
         with pytest.raises(IndexError):
             camera_terms(np.array([[0, 0], bad], np.int32), np.array([0, 2]), scene, scene_map,
                          ChamferConfig(8.0))
+
+
+def _stacked(views_per_unit):
+    """(xy, offsets (C, U, N + 1)) of per-unit lists of views, as
+    ``Synthesizer.whole_points`` gives them: camera by camera, unit by
+    unit."""
+    n_cam = len(views_per_unit[0])
+    chunks, offsets, at = [], [], 0
+    for c in range(n_cam):
+        row = []
+        for views in views_per_unit:
+            v = views[c]
+            chunks.append(np.asarray(v.points, np.int32).reshape(-1, 2))
+            row.append(np.asarray(v.offsets, np.int64) + at)
+            at += len(chunks[-1])
+        offsets.append(row)
+    return np.concatenate(chunks), np.array(offsets)
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+@pytest.mark.parametrize("theta", [None, 8.0])
+def test_score_points_equals_score_changed(scene_and_views, theta, compiled, monkeypatch):
+    """Every camera's terms in one call (or the numpy path) give
+    ``score_changed``'s totals to the bit, unit by unit."""
+    scene, views, unit = scene_and_views
+    if not compiled:
+        monkeypatch.setattr(score_module, "compiled_scoring", lambda: None)
+    cfg = ChamferConfig(theta)
+    other = UNIT_NAMES.index("torso_head")
+    # the same contours scored against two units' scene edges
+    xy, offsets = _stacked([views, views])
+    got = score_points(xy, offsets, scene, 0, (unit, other), cfg)
+    assert got.shape == (len(views[0].offsets) - 1, 2)
+    np.testing.assert_array_equal(got[:, 0], score_changed(views, scene, 0, unit, cfg).total)
+    np.testing.assert_array_equal(got[:, 1], score_changed(views, scene, 0, other, cfg).total)
+    with pytest.raises(HiatrackError, match="views"):
+        score_points(xy, offsets[:1], scene, 0, (unit, other), cfg)

@@ -101,6 +101,42 @@ def test_render_whole_checks_and_falls_back(model, synth, monkeypatch):
     assert sorted(synth.render_whole(pose[None], 0, whole)) == [0, 1, 2, 3, 4]
 
 
+def test_whole_points_are_render_whole_unsplit(model, synth):
+    """``whole_points`` gives the pixels of ``render_whole``'s views, camera
+    by camera and unit by unit."""
+    rng = np.random.default_rng(5)
+    pose = open_pose(model, rng)
+    hyp = moved(pose, 0, rng, 3)
+    units = (0, 2)
+    xy, offsets, got_units = synth.whole_points(pose[None], 0, hyp, units)
+    assert got_units == units and offsets.shape == (len(synth.cameras), 2, 4)
+    views = synth.render_whole(pose[None], 0, hyp, units=units)
+    for c in range(len(synth.cameras)):
+        for k, u in enumerate(units):
+            at = offsets[c, k]
+            np.testing.assert_array_equal(xy[at[0]:at[-1]], views[u][c].points)
+            np.testing.assert_array_equal(at - at[0], views[u][c].offsets)
+    assert offsets[-1, -1, -1] == len(xy)
+
+
+def test_whole_points_with_cameras_of_two_sizes(model):
+    """Cameras of different image sizes are drawn one by one; their pixels
+    follow each other in camera order."""
+    cams = list(corner_rig(RigSpec(size=(160, 120)), rng=np.random.default_rng(0)).cameras)
+    cams[1] = corner_rig(RigSpec(size=(120, 90)), rng=np.random.default_rng(0)).cameras[1]
+    mixed = Synthesizer(model, cams)
+    rng = np.random.default_rng(6)
+    pose = open_pose(model, rng)
+    hyp = moved(pose, 1, rng, 2)
+    xy, offsets, _ = mixed.whole_points(pose[None], 0, hyp, (1,), unit=1)
+    for c, cam in enumerate(cams):
+        alone = Synthesizer(model, [cam]).whole_points(pose[None], 0, hyp, (1,), unit=1)
+        at = offsets[c, 0]
+        np.testing.assert_array_equal(xy[at[0]:at[-1]], alone[0])
+        np.testing.assert_array_equal(at - at[0], alone[1][0, 0])
+    assert np.all(np.diff(offsets.reshape(-1)) >= 0)
+
+
 def test_revolution_outlines_equal_numpy(synth, monkeypatch):
     """The compiled outline of a part of revolution is the numpy one, bit
     for bit, NaN rows (part behind the camera, camera inside) included."""
