@@ -8,8 +8,8 @@ import pytest
 
 from hiatrack.body.pose import POSE_INDEX, UNIT_NAMES
 from hiatrack.errors import HiatrackError
-from hiatrack.imaging.chamfer import ChamferConfig, undirected_chamfer
 from hiatrack.imaging import score as score_module
+from hiatrack.imaging.chamfer import ChamferConfig, undirected_chamfer
 from hiatrack.imaging.score import SceneEdges, camera_terms, score_changed, score_points
 from tests.imaging.conftest import load_recording
 
