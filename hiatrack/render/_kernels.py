@@ -672,7 +672,9 @@ def split_groups(points, counts, groups):
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
 def _spow(x, e):
-    """``sign(x) |x|^e`` (``signed_power``)."""
+    """``sign(x) |x|^e`` (``signed_power``); ``|x|^1`` is ``|x|`` exactly."""
+    if e == 1.0:
+        return _sign(x) * abs(x)
     return _sign(x) * abs(x) ** e
 
 
@@ -798,13 +800,73 @@ def _cross(o, a, b):
     return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
 
 
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _before_xy(pts, i, j):
+    """Whether point ``i`` comes before point ``j`` sorted by x, then y, then
+    index (the order of a stable sort on y, then a stable sort on x)."""
+    xi, xj = pts[i, 0], pts[j, 0]
+    if xi != xj:
+        return xi < xj
+    yi, yj = pts[i, 1], pts[j, 1]
+    if yi != yj:
+        return yi < yj
+    return i < j
+
+
 @numba.njit(cache=True, error_model="numpy")
-def _hull(pts, n, out):
+def _sort_xy(pts, n, order, tmp):
+    """``order[:n]``: the indices of ``pts[:n]`` sorted by x, then y, then
+    index (bottom-up merge sort; ``tmp`` (n,) scratch). For coordinates
+    without NaN this is the order of the two stable sorts it replaces."""
+    for i in range(n):
+        order[i] = i
+    # Runs of 8 by insertion, then merges.
+    run = 8
+    for lo in range(0, n, run):
+        hi = min(lo + run, n)
+        for i in range(lo + 1, hi):
+            k = order[i]
+            j = i - 1
+            while j >= lo and _before_xy(pts, k, order[j]):
+                order[j + 1] = order[j]
+                j -= 1
+            order[j + 1] = k
+    width = run
+    src, dst = order, tmp
+    while width < n:
+        for lo in range(0, n, 2 * width):
+            mid = min(lo + width, n)
+            hi = min(lo + 2 * width, n)
+            i, j, k = lo, mid, lo
+            while i < mid and j < hi:
+                if _before_xy(pts, src[j], src[i]):
+                    dst[k] = src[j]
+                    j += 1
+                else:
+                    dst[k] = src[i]
+                    i += 1
+                k += 1
+            while i < mid:
+                dst[k] = src[i]
+                i += 1
+                k += 1
+            while j < hi:
+                dst[k] = src[j]
+                j += 1
+                k += 1
+        src, dst = dst, src
+        width *= 2
+    if src is not order:
+        for i in range(n):
+            order[i] = src[i]
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _hull(pts, n, out, order, tmp):
     """Convex hull of ``pts[:n]`` (Andrew's monotone chain, collinear points
-    dropped) into ``out``, counter-clockwise in (x, y); returns its size."""
-    # Sorted by x, then y (a stable sort on y, then on x).
-    order = np.argsort(pts[:n, 1], kind="mergesort")
-    order = order[np.argsort(pts[order, 0], kind="mergesort")]
+    dropped) into ``out``, counter-clockwise in (x, y); returns its size.
+    ``order``, ``tmp``: (n,) int64 scratch."""
+    _sort_xy(pts, n, order, tmp)
     k = 0
     for i in range(n):
         p = pts[order[i]]
@@ -823,7 +885,36 @@ def _hull(pts, n, out):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def hull_polygons(shape, u, v, s, N, grid, Rc, tc, Kp, Dp, distorted, near):
+def hull_tables(shape, u, v, N, grid):
+    """What :func:`hull_polygons` needs of a shape besides its grid, computed
+    once: the surface's factors on the rings and meridians
+    (``cos u``, ``sin u`` to the power e1, ``cos v``, ``sin v`` to the
+    power e2: (2, n_u), (2, n_v)), the normals as planes (3, n_u, n_v) and
+    the grid's largest distance from the origin."""
+    e1, e2 = shape[4], shape[5]
+    n_u, n_v = u.size, v.size
+    ring = np.empty((2, n_u))
+    for i in range(n_u):
+        ring[0, i] = _spow(math.cos(u[i]), e1)
+        ring[1, i] = _spow(math.sin(u[i]), e1)
+    mer = np.empty((2, n_v))
+    for j in range(n_v):
+        mer[0, j] = _spow(math.cos(v[j]), e2)
+        mer[1, j] = _spow(math.sin(v[j]), e2)
+    planes = np.empty((3, n_u, n_v))
+    for i in range(n_u):
+        for j in range(n_v):
+            for k in range(3):
+                planes[k, i, j] = N[i, j, k]
+    reach = 0.0
+    for k in range(grid.shape[0]):
+        reach = max(reach, math.sqrt(grid[k, 0] ** 2 + grid[k, 1] ** 2 + grid[k, 2] ** 2))
+    return ring, mer, planes, reach
+
+
+@numba.njit(cache=True, error_model="numpy")
+def hull_polygons(shape, u, v, s, N, grid, Rc, tc, Kp, Dp, distorted, near, ring, mer, planes,
+                  reach):
     """:meth:`_HullOutline.polygons <hiatrack.render.synthesis._HullOutline.polygons>`
     instance by instance: the contour generator located on the rings and
     meridians of the surface grid, put back on the surface, projected, and
@@ -841,6 +932,8 @@ def hull_polygons(shape, u, v, s, N, grid, Rc, tc, Kp, Dp, distorted, near):
         The surface grid points (the poles once).
     Rc, tc, Kp, Dp, distorted, near
         As :func:`revolution_polygons`.
+    ring, mer, planes, reach
+        :func:`hull_tables` of the shape.
 
     Returns
     -------
@@ -855,24 +948,14 @@ def hull_polygons(shape, u, v, s, N, grid, Rc, tc, Kp, Dp, distorted, near):
     du, dv = u[1] - u[0], 2 * np.pi / n_v
     cap = 2 * n_u * n_v + grid.shape[0]
     pts = np.empty((cap, 2))
-    hulls = np.empty((B, cap + 1, 2))
+    one = np.empty((cap + 1, 2))            # one instance's hull
+    order = np.empty(cap, np.int64)
+    tmp = np.empty(cap, np.int64)
+    hulls = np.empty((B, 256, 2))
     sizes = np.zeros(B, np.int64)
     g = np.empty((n_u, n_v))
-    # The surface's factors on the rings (u fixed) and meridians (v fixed),
-    # for the crossings found along them.
-    ring_cu = np.empty(n_u)
-    ring_su = np.empty(n_u)
-    for i in range(n_u):
-        ring_cu[i] = _spow(math.cos(u[i]), e1)
-        ring_su[i] = _spow(math.sin(u[i]), e1)
-    mer_cv = np.empty(n_v)
-    mer_sv = np.empty(n_v)
-    for j in range(n_v):
-        mer_cv[j] = _spow(math.cos(v[j]), e2)
-        mer_sv[j] = _spow(math.sin(v[j]), e2)
-    reach = 0.0                     # the grid's largest distance from the origin
-    for k in range(grid.shape[0]):
-        reach = max(reach, math.sqrt(grid[k, 0] ** 2 + grid[k, 1] ** 2 + grid[k, 2] ** 2))
+    pos = np.empty((n_u, n_v), np.bool_)
+    Nx, Ny, Nz = planes[0], planes[1], planes[2]
     for b in range(B):
         R = Rc[b]
         t = tc[b]
@@ -894,28 +977,32 @@ def hull_polygons(shape, u, v, s, N, grid, Rc, tc, Kp, Dp, distorted, near):
         Cz = -(R[0, 2] * t[0] + R[1, 2] * t[1] + R[2, 2] * t[2])
         for i in range(n_u):
             for j in range(n_v):
-                g[i, j] = s[i, j] - (N[i, j, 0] * Cx + N[i, j, 1] * Cy + N[i, j, 2] * Cz)
+                gij = s[i, j] - (Nx[i, j] * Cx + Ny[i, j] * Cy + Nz[i, j] * Cz)
+                g[i, j] = gij
+                pos[i, j] = gij > 0
         m = 0
         for i in range(n_u):
             for j in range(n_v):
+                jn = j + 1 if j + 1 < n_v else 0
+                ring_change = pos[i, j] != pos[i, jn]
+                mer_change = i < n_u - 1 and pos[i, j] != pos[i + 1, j]
+                if not (ring_change or mer_change):
+                    continue
                 for along in range(2):
                     if along == 0:
-                        jn = (j + 1) % n_v
-                        g0, g1 = g[i, j], g[i, jn]
-                        if (g0 > 0) == (g1 > 0):
+                        if not ring_change:
                             continue
+                        g0, g1 = g[i, j], g[i, jn]
                         vv = v[j] + g0 / (g0 - g1) * dv
-                        cu, su = ring_cu[i], ring_su[i]
+                        cu, su = ring[0, i], ring[1, i]
                         cv, sv = _spow(math.cos(vv), e2), _spow(math.sin(vv), e2)
                     else:
-                        if i == n_u - 1:
+                        if not mer_change:
                             continue
                         g0, g1 = g[i, j], g[i + 1, j]
-                        if (g0 > 0) == (g1 > 0):
-                            continue
                         uu = u[i] + g0 / (g0 - g1) * du
                         cu, su = _spow(math.cos(uu), e1), _spow(math.sin(uu), e1)
-                        cv, sv = mer_cv[j], mer_sv[j]
+                        cv, sv = mer[0, j], mer[1, j]
                     pz = a * a3 * su
                     ex = a * a1 * cu * cv
                     ey = a * a2 * cu * sv
@@ -936,7 +1023,16 @@ def hull_polygons(shape, u, v, s, N, grid, Rc, tc, Kp, Dp, distorted, near):
                 Z = R[2, 0] * grid[k, 0] + R[2, 1] * grid[k, 1] + R[2, 2] * grid[k, 2] + t[2]
                 pts[m, 0], pts[m, 1] = _project(X, Y, Z, fx, fy, cx, cy, d, distorted)
                 m += 1
-        sizes[b] = _hull(pts, m, hulls[b])
+        n = _hull(pts, m, one, order, tmp)
+        if n > hulls.shape[1]:
+            grown = np.empty((B, max(n, 2 * hulls.shape[1]), 2))
+            for q in range(b):
+                for k in range(sizes[q]):
+                    grown[q, k] = hulls[q, k]
+            hulls = grown
+        for k in range(n):
+            hulls[b, k, 0], hulls[b, k, 1] = one[k, 0], one[k, 1]
+        sizes[b] = n
     V = max(1, sizes.max())
     out = np.empty((B, V, 2))
     for b in range(B):
@@ -984,3 +1080,4 @@ def camera_placements(R_cam, t_cam, R, c):
                 places[m, 9 + i] = -(Rc[m, 0, i] * tc[m, 0] + Rc[m, 1, i] * tc[m, 1]
                                      + Rc[m, 2, i] * tc[m, 2])
     return Rc, tc, places
+

@@ -412,6 +412,7 @@ class _HullOutline:
         self._shape_row = np.array([shape.a, shape.a1, shape.a2, shape.a3, shape.e1, shape.e2,
                                     shape.t1, shape.t2], np.float64)
         self._grid = np.ascontiguousarray(np.stack([self.gx, self.gy, self.gz], axis=1))
+        self._tables = None     # hull_tables of the compiled kernel, on first use
 
     def _generator(self, C):
         """Contour-generator points (M, 3), part frame, and the instance of
@@ -442,10 +443,13 @@ class _HullOutline:
         kern = compiled_kernels()
         if kern is not None:
             Kp, Dp, distorted = _camera_rows(cam, len(Rc))
+            if self._tables is None:
+                self._tables = kern.hull_tables(self._shape_row, self.u, self.v, self.N,
+                                                self._grid)
             return kern.hull_polygons(self._shape_row, self.u, self.v, self.s, self.N,
                                       self._grid, np.ascontiguousarray(Rc, np.float64),
                                       np.ascontiguousarray(tc, np.float64), Kp, Dp, distorted,
-                                      NEAR_MM)
+                                      NEAR_MM, *self._tables)
 
         B = len(Rc)
         Zg = (Rc[:, 2, 0, None] * self.gx + Rc[:, 2, 1, None] * self.gy

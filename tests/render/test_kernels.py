@@ -282,3 +282,19 @@ def test_split_groups_keeps_the_order_of_each_group():
                 want = mine[mine[:, 2] == g, :2]
                 np.testing.assert_array_equal(xy[offsets[c, k, h]:offsets[c, k, h + 1]], want)
     assert offsets[-1, -1, -1] == len(xy) == np.isin(points[:, 2], groups).sum()
+
+
+def test_hull_sort_is_the_two_stable_sorts():
+    """The hull's merge sort orders points as a stable sort on y, then a
+    stable sort on x (ties included), on sizes around its runs of 8."""
+    from hiatrack.render import _kernels as kern
+
+    rng = np.random.default_rng(11)
+    for n in (1, 2, 7, 8, 9, 16, 17, 63, 190, 517):
+        pts = np.round(rng.normal(0, 3, (n, 2))) / 2   # many ties in x and in y
+        pts[rng.random(n) < 0.1] = pts[0]                # repeated points
+        order, tmp = np.empty(n, np.int64), np.empty(n, np.int64)
+        kern._sort_xy(pts, n, order, tmp)
+        want = np.argsort(pts[:, 1], kind="stable")
+        want = want[np.argsort(pts[want, 0], kind="stable")]
+        np.testing.assert_array_equal(order, want)
