@@ -14,17 +14,41 @@ import numba
 import numpy as np
 
 
+@numba.njit(cache=True)
+def _squared_cap(threshold):
+    """The smallest integer squared distance whose float32 square root
+    exceeds ``threshold`` (2^62 for an infinite one): a search may stop at
+    it, since every distance from it on is rejected."""
+    if not np.isfinite(threshold):
+        return np.int64(1) << 62
+    cap = np.int64(max(threshold, 0.0) ** 2)
+    while cap > 0 and np.sqrt(np.float32(cap - 1)) > threshold:
+        cap -= 1
+    while np.sqrt(np.float32(cap)) <= threshold:
+        cap += 1
+    return cap
+
+
 @numba.njit(cache=True, inline="always")
-def _nearest_along(mx, my, start, stop, step, px, py, best):
-    """The smallest squared distance from ``(px, py)`` to the points
-    ``start, start + step, ..`` (before ``stop``) of a row-ordered run, or
-    ``best`` if smaller; stops at the first row at least that far."""
-    for i in range(start, stop, step):
-        dy = my[i] - py
-        if dy * dy >= best:
-            break
-        dx = px - mx[i]
-        d2 = dx * dx + dy * dy
+def _nearest_in_row(mx, lo, hi, px, dy2, best):
+    """The smallest ``dx^2 + dy2`` over the points ``lo .. hi - 1`` of one
+    row (x ascending), or ``best`` if smaller: only the two points around
+    ``px`` can be nearest."""
+    a, b = lo, hi
+    while a < b:                      # the first point with x >= px
+        mid = (a + b) >> 1
+        if mx[mid] < px:
+            a = mid + 1
+        else:
+            b = mid
+    if a < hi:
+        dx = mx[a] - px
+        d2 = dx * dx + dy2
+        if d2 < best:
+            best = d2
+    if a > lo:
+        dx = px - mx[a - 1]
+        d2 = dx * dx + dy2
         if d2 < best:
             best = d2
     return best
@@ -40,15 +64,19 @@ def scene_distances(mx, my, offsets, sx, sy, threshold, out):
     outside the contour's bounding box grown by ``threshold`` are not
     looked at).
 
-    A hypothesis' points in row order (the synthesis gives them row-major)
-    are searched from the scene point's row outwards, up and down, until
-    the rows are farther than the nearest point found (the same minimum
-    as over all points); in another order, all are compared.
+    A hypothesis' points in row-major order (the synthesis gives them so)
+    are searched row by row from the scene point's row outwards, up and
+    down, until the rows are farther than the nearest point found or than
+    the threshold; in each row only the two points around the scene
+    point's column can be nearest. In another order, all are compared.
+    Either way the same minimum (below the threshold) as over all points.
 
     ``mx, my`` (P,) int64: contour pixels, hypothesis after hypothesis
     (``offsets`` (N + 1,)); ``sx, sy`` (S,) int64: scene pixels; ``out``
     is filled with inf beforehand."""
     n_hyp = offsets.size - 1
+    cap = _squared_cap(threshold)
+    starts = np.empty(1, np.int64)
     for h in range(n_hyp):
         a, b = offsets[h], offsets[h + 1]
         if b <= a:
@@ -61,18 +89,45 @@ def scene_distances(mx, my, offsets, sx, sy, threshold, out):
             x1 = max(x1, mx[i])
             y0 = min(y0, my[i])
             y1 = max(y1, my[i])
-            if my[i] < my[i - 1]:
+            if my[i] < my[i - 1] or (my[i] == my[i - 1] and mx[i] < mx[i - 1]):
                 rows = False
+        if rows:   # starts[r - y0]: the first point of row r (b past the last)
+            n_rows = y1 - y0 + 1
+            if starts.size < n_rows + 1:
+                starts = np.empty(2 * (n_rows + 1), np.int64)
+            r = y0
+            for i in range(a, b):
+                while r <= my[i]:
+                    starts[r - y0] = i
+                    r += 1
+            while r <= y1 + 1:
+                starts[r - y0] = b
+                r += 1
         for s in range(sx.size):
             px, py = sx[s], sy[s]
             if px < x0 - threshold or px > x1 + threshold or py < y0 - threshold \
                     or py > y1 + threshold:
                 continue
-            best = np.int64(1) << 62
+            best = cap
             if rows:
-                j = a + np.searchsorted(my[a:b], py)
-                best = _nearest_along(mx, my, j, b, 1, px, py, best)           # down
-                best = _nearest_along(mx, my, j - 1, a - 1, -1, px, py, best)  # up
+                r = max(py, y0)
+                while r <= y1:                                   # down
+                    dy = r - py
+                    if dy * dy >= best:
+                        break
+                    lo, hi = starts[r - y0], starts[r - y0 + 1]
+                    if hi > lo:
+                        best = _nearest_in_row(mx, lo, hi, px, dy * dy, best)
+                    r += 1
+                r = min(py - 1, y1)
+                while r >= y0:                                   # up
+                    dy = py - r
+                    if dy * dy >= best:
+                        break
+                    lo, hi = starts[r - y0], starts[r - y0 + 1]
+                    if hi > lo:
+                        best = _nearest_in_row(mx, lo, hi, px, dy * dy, best)
+                    r -= 1
             else:
                 for i in range(a, b):
                     dx = px - mx[i]

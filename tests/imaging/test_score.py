@@ -136,26 +136,29 @@ def test_bad_arguments():
 
 def test_compiled_scene_distances_row_search_equals_brute_force():
     """The kernel's row-by-row search over row-major contour pixels finds
-    the brute-force nearest distance (random clouds, thresholds, ties)."""
+    the brute-force nearest distance (random clouds, thresholds, ties; and
+    points out of row order, searched by brute force)."""
     from hiatrack.imaging.score import _scene_distances_pairs, compiled_scoring
 
     kern = compiled_scoring()
     if kern is None:
         pytest.skip("numba not available")
     rng = np.random.default_rng(21)
-    for trial in range(60):
+    for trial in range(140):
         n_hyp = int(rng.integers(1, 5))
         pts, offsets = [], [0]
         for _ in range(n_hyp):
             p = np.unique(rng.integers(0, int(rng.integers(2, 40)), (int(rng.integers(0, 30)), 2)),
                           axis=0)
             p = p[np.lexsort((p[:, 0], p[:, 1]))]
+            if trial % 5 == 4:
+                p = p[rng.permutation(len(p))]
             pts.append(p)
             offsets.append(offsets[-1] + len(p))
         model = np.concatenate(pts).astype(np.int64).reshape(-1, 2)
         offsets = np.array(offsets, np.int64)
         scene = rng.integers(-5, 45, (int(rng.integers(1, 40)), 2)).astype(np.int64)
-        theta = (None, 2.0, 5.5, 20.0)[trial % 4]
+        theta = (None, 2.0, 5.5, 20.0, 0.0, 7.5, 1.0)[trial % 7]
         got = np.full((n_hyp, len(scene)), np.inf)
         kern.scene_distances(model[:, 0].copy(), model[:, 1].copy(), offsets, scene[:, 0].copy(),
                              scene[:, 1].copy(), np.inf if theta is None else theta, got)
