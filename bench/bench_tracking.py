@@ -64,6 +64,7 @@ COMPONENTS = (
     ("part outlines (compiled)", "hiatrack.render._kernels", "hull_polygons"),
     ("part outlines (compiled)", "hiatrack.render._kernels", "revolution_polygons"),
     ("part outlines (compiled)", "hiatrack.render._kernels", "camera_placements"),
+    ("chamfer terms (compiled)", "hiatrack.imaging._kernels", "camera_batch_terms"),
     ("chamfer terms (compiled)", "hiatrack.imaging._kernels", "chamfer_terms"),
     ("scene distance maps", "hiatrack.imaging.distance", "exact_euclidean"),
     ("forward kinematics (compiled)", "hiatrack.body.model", "BodyModel.forward_kinematics"),

@@ -72,14 +72,39 @@ _NEWTON_TOL_MM = 1e-3
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
-def _pow(x, p):
-    """``x ** p`` for ``x >= 0``: products and square roots for multiples
-    of 1/4 up to 8 (the numpy path's ``_power``), ``pow`` otherwise."""
+def _pow_code(p):
+    """``4 p`` when ``p`` is a multiple of 1/4 from 0 to 8 (:func:`_pow`
+    then takes products and square roots), else -1 (``pow``)."""
     n4 = round(4.0 * p)
     if abs(4.0 * p - n4) > 1e-12 or n4 < 0 or n4 > 32:
+        return -1
+    return int(n4)
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _pow(x, p, code):
+    """``x ** p`` for ``x >= 0``, ``code`` from :func:`_pow_code`: products
+    and square roots for multiples of 1/4 up to 8 (the numpy path's
+    ``_power``), ``pow`` otherwise."""
+    if code < 0:
         return x ** p
-    whole = int(n4) // 4
-    rest = int(n4) % 4
+    # The common ones spelt out (the same products as the loop below).
+    if code == 8:
+        return x * x
+    if code == 4:
+        return x
+    if code == 16:
+        return ((x * x) * x) * x
+    if code == 12:
+        return (x * x) * x
+    if code == 20:
+        return (((x * x) * x) * x) * x
+    if code == 10:
+        return (x * x) * math.sqrt(x)
+    if code == 6:
+        return x * math.sqrt(x)
+    whole = code // 4
+    rest = code % 4
     out = 1.0
     first = True
     for _ in range(whole):
@@ -124,10 +149,18 @@ def _untaper(p, d, r, t, Z, dZ):
     return p / r, d / r
 
 
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _codes(s):
+    """:func:`_pow_code` of the exponents :func:`_eval` raises to."""
+    a, b, c = s[S_A], s[S_B], s[S_C]
+    return (_pow_code(a), _pow_code(a - 1.0), _pow_code(b), _pow_code(b - 1.0), _pow_code(c),
+            _pow_code(c - 1.0))
+
+
 @numba.njit(cache=True, error_model="numpy")
-def _eval(s, px, py, pz, dx, dy, dz):
+def _eval(s, px, py, pz, dx, dy, dz, codes):
     """``F`` (eq. 3.5–3.6) and ``dF/dz`` along ``d`` at ``p``:
-    :meth:`_Surface.eval`."""
+    :meth:`_Surface.eval` (``codes``: :func:`_codes` of ``s``)."""
     L, rx, ry, t1, t2 = s[S_L], s[S_RX], s[S_RY], s[S_T1], s[S_T2]
     a, b, c = s[S_A], s[S_B], s[S_C]
     Z = pz / L
@@ -139,17 +172,18 @@ def _eval(s, px, py, pz, dx, dy, dz):
         dG = 2.0 * (X * dX + Y * dY)
     else:
         ax, ay = abs(X), abs(Y)
-        G = _pow(ax, a) + _pow(ay, a)
-        dG = a * (_pow(ax, a - 1.0) * _sign(X) * dX + _pow(ay, a - 1.0) * _sign(Y) * dY)
+        G = _pow(ax, a, codes[0]) + _pow(ay, a, codes[0])
+        dG = a * (_pow(ax, a - 1.0, codes[1]) * _sign(X) * dX
+                  + _pow(ay, a - 1.0, codes[1]) * _sign(Y) * dY)
     if b == 1.0:
         F, dF = G, dG
     elif b == 2.0:
         F, dF = G * G, 2.0 * G * dG
     else:
         G = max(G, 1e-300)
-        F, dF = _pow(G, b), b * _pow(G, b - 1.0) * dG
+        F, dF = _pow(G, b, codes[2]), b * _pow(G, b - 1.0, codes[3]) * dG
     aZ = abs(Z)
-    return F + _pow(aZ, c), dF + c * _pow(aZ, c - 1.0) * _sign(Z) * dZ
+    return F + _pow(aZ, c, codes[4]), dF + c * _pow(aZ, c - 1.0, codes[5]) * _sign(Z) * dZ
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
@@ -203,8 +237,9 @@ def _newton(s, ox, oy, oz, dx, dy, dz, z0, z1):
     m = s[S_M]
     n_roots = 0 if m == 1.0 else (1 if m == 2.0 else (2 if m == 4.0 else 3))
     z, top, lo, hi = z0, z1, z0, np.inf
+    codes = _codes(s)
     for _ in range(_NEWTON_STEPS):
-        F, dF = _eval(s, ox + z * dx, oy + z * dy, oz + z * dz, dx, dy, dz)
+        F, dF = _eval(s, ox + z * dx, oy + z * dy, oz + z * dz, dx, dy, dz, codes)
         inside = F < 1.0
         if inside:
             hi = z

@@ -3,6 +3,8 @@ numpy path it follows."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -298,3 +300,26 @@ def test_hull_sort_is_the_two_stable_sorts():
         want = np.argsort(pts[:, 1], kind="stable")
         want = want[np.argsort(pts[want, 0], kind="stable")]
         np.testing.assert_array_equal(order, want)
+
+
+def test_compiled_powers_equal_the_numpy_path():
+    """The z-buffer's powers of multiples of 1/4 (spelt out for the common
+    exponents, a loop for the others) equal the numpy path's ``_power`` to
+    the bit; other exponents are libm's ``pow``."""
+    import numba
+
+    from hiatrack.render import _kernels as kern
+
+    @numba.njit
+    def powers(x, p):
+        code = kern._pow_code(p)
+        out = np.empty_like(x)
+        for i in range(x.size):
+            out[i] = kern._pow(x[i], p, code)
+        return out
+
+    x = np.concatenate([[0.0, 1.0, 0.5, 2.0], np.random.default_rng(12).uniform(0, 3, 200)])
+    for p in [k / 4 for k in range(33)]:
+        np.testing.assert_array_equal(powers(x, p), synthesis._power(p)(x))
+    for p in (1.1, 3.3333333333333335, 8.5, 0.3):
+        np.testing.assert_array_equal(powers(x, p), [math.pow(v, p) for v in x])
