@@ -475,7 +475,7 @@ def _one_view(poly, places, surfaces, group, same, want, W, H, xn, yn, rows, nv,
     # Contours in row-major order. A pixel whose 4 neighbours show its own
     # group is no contour pixel (the window's border rows and columns are in
     # the image unless the window touches its edge).
-    gimg = np.full((Rw, Cw), -1, np.int64)
+    gimg = np.full((Rw, Cw), -1, np.int8)
     for r in range(1, Rw - 1):
         for cc in range(1, Cw - 1):
             p = lab[r, cc]
