@@ -1,7 +1,8 @@
 """Compiled (numba) scoring kernels: ``DD̄(S, M)``'s distances for a batch
 of hypotheses, and both terms of eq. 3.10 in one call
 (:func:`hiatrack.imaging.score.camera_terms`), and that for every camera
-at once (:func:`camera_batch_terms`).
+at once (:func:`camera_batch_terms`); and the continued chain coordinates
+of the edge grouping's tangent angles (:func:`continued_coordinates`).
 
 This module imports numba at its top: import it only through
 :func:`hiatrack.imaging.score.compiled_scoring`, which returns None when
@@ -290,3 +291,33 @@ def euclidean_edt(src, roots):
             if u == t[q]:
                 q -= 1
     return out
+
+
+@numba.njit(cache=True)
+def continued_coordinates(points, starts, lengths, closed, radius, out):
+    """The window of every chain point, continued past the chain's ends:
+    ``out[c, i, k]`` (c = 0 for x, 1 for y; (2, N, 2 radius + 1)) is
+    ``a * p[main] + b * p[mirror]`` of :func:`hiatrack.imaging.edges._tangent_angles`
+    for shift ``k - radius`` (the same indices and weights, the same two
+    products and sum: the same numbers). ``points`` (N, 2) float64, chains
+    ``starts``, ``lengths``, ``closed`` (S,)."""
+    K = 2 * radius + 1
+    for s in range(starts.size):
+        first, L = starts[s], lengths[s]
+        for i in range(L):
+            for k in range(K):
+                j = i + k - radius
+                low = not closed[s] and j < 0
+                high = not closed[s] and j >= L
+                if closed[s]:
+                    m = j % L
+                    if m < 0:
+                        m += L
+                else:
+                    m = min(max(j, 0), L - 1)
+                r = -j if low else 2 * (L - 1) - j
+                r = min(max(r, 0), L - 1)
+                a = 2.0 if (low or high) else 1.0
+                b = -1.0 if (low or high) else 0.0
+                for c in range(2):
+                    out[c, first + i, k] = a * points[first + m, c] + b * points[first + r, c]

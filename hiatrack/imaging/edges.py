@@ -609,20 +609,11 @@ def _tangent_angles(segments: EdgeSegments, sigma: float):
     weights = np.exp(-0.5 * (shifts / sigma) ** 2)
     weights /= weights.sum()
     slopes = weights * shifts / sigma**2          # derivative-of-Gaussian taps
-    first = starts[seg][:, None]
-    L = lengths[seg][:, None]
-    j = (np.arange(len(points)) - starts[seg])[:, None] + shifts[None, :]   # (N, K)
-    closed = segments.closed[seg][:, None]
-    # p(j) = a * points[main] + b * points[mirror]
-    low, high = ~closed & (j < 0), ~closed & (j >= L)
-    main = first + np.where(closed, j % L, np.clip(j, 0, L - 1))
-    mirror = first + np.clip(np.where(low, -j, 2 * (L - 1) - j), 0, L - 1)
-    a = np.where(low | high, 2.0, 1.0)
-    b = np.where(low | high, -1.0, 0.0)
     taps = np.stack([weights, slopes], axis=1)      # (K, 2)
     # (N, K) continued coordinates times the taps: smoothed and derivative, x and y
-    fx = (a * points[main, 0] + b * points[mirror, 0]) @ taps
-    fy = (a * points[main, 1] + b * points[mirror, 1]) @ taps
+    cx, cy = _continued(points, segments, seg, radius, shifts)
+    fx = cx @ taps
+    fy = cy @ taps
     smooth = np.stack([fx[:, 0], fy[:, 0]], axis=1)
     deriv = np.stack([fx[:, 1], fy[:, 1]], axis=1)
     theta = np.arctan2(deriv[:, 1], deriv[:, 0])
@@ -633,6 +624,34 @@ def _tangent_angles(segments: EdgeSegments, sigma: float):
     ds = np.linalg.norm(np.diff(smooth, axis=0, prepend=smooth[:1]), axis=1)
     ds[starts] = 0.0
     return theta, _segment_cumsum(ds, starts, lengths)
+
+
+def _continued(points, segments: EdgeSegments, seg, radius: int, shifts) -> tuple:
+    """(N, K) x and y of every point's window of ``shifts``, continued past
+    an open chain's ends by point reflection through the end point
+    (``p(j) = a p[main] + b p[mirror]``) and wrapped around a loop; by the
+    compiled kernel when numba loads (the same numbers)."""
+    from hiatrack.compiled import load_kernels
+
+    starts, lengths = segments.offsets[:-1], segments.lengths
+    kern = load_kernels("hiatrack.imaging._kernels")
+    if kern is not None:
+        out = np.empty((2, len(points), len(shifts)))
+        kern.continued_coordinates(np.ascontiguousarray(points, np.float64),
+                                   np.asarray(starts, np.int64), np.asarray(lengths, np.int64),
+                                   np.asarray(segments.closed, np.bool_), int(radius), out)
+        return out[0], out[1]
+    first = starts[seg][:, None]
+    L = lengths[seg][:, None]
+    j = (np.arange(len(points)) - starts[seg])[:, None] + shifts[None, :]   # (N, K)
+    closed = segments.closed[seg][:, None]
+    low, high = ~closed & (j < 0), ~closed & (j >= L)
+    main = first + np.where(closed, j % L, np.clip(j, 0, L - 1))
+    mirror = first + np.clip(np.where(low, -j, 2 * (L - 1) - j), 0, L - 1)
+    a = np.where(low | high, 2.0, 1.0)
+    b = np.where(low | high, -1.0, 0.0)
+    return (a * points[main, 0] + b * points[mirror, 0],
+            a * points[main, 1] + b * points[mirror, 1])
 
 
 def _segment_cumsum(values: np.ndarray, starts: np.ndarray, lengths: np.ndarray) -> np.ndarray:

@@ -618,3 +618,35 @@ def test_edges_cover_the_true_occluding_contours(recording, record_property):
           f"{link_recall:.3f} of a linked segment")
     assert edge_recall >= 0.90
     assert link_recall >= 0.85
+
+
+@pytest.mark.parametrize("sigma", [1.0, 3.0])
+def test_compiled_continued_coordinates_equal_numpy(sigma, monkeypatch):
+    """The tangent angles' continued chain windows (reflected past an open
+    chain's ends, wrapped around a loop) are the same with the compiled
+    kernel and with numpy, chains shorter than the window included."""
+    from hiatrack import compiled
+    from hiatrack.imaging import edges
+
+    if compiled.load_kernels("hiatrack.imaging._kernels") is None:
+        pytest.skip("numba not available")
+    rng = np.random.default_rng(3)
+    lengths = np.array([1, 2, 3, 5, 9, 20, 41, 4, 7])
+    points = rng.integers(0, 300, (lengths.sum(), 2))
+    segs = EdgeSegments((300, 300), points, np.concatenate([[0], np.cumsum(lengths)]),
+                        np.arange(len(lengths)) % 2 == 1)
+    radius = max(1, int(np.ceil(3 * sigma)))
+    shifts = np.arange(-radius, radius + 1)
+    pts = segs.points.astype(np.float64)
+    got = edges._continued(pts, segs, segs.segment_index, radius, shifts)
+    real = compiled.load_kernels
+    monkeypatch.setattr(compiled, "load_kernels",
+                        lambda m: None if m == "hiatrack.imaging._kernels" else real(m))
+    want = edges._continued(pts, segs, segs.segment_index, radius, shifts)
+    np.testing.assert_array_equal(got[0], want[0])
+    np.testing.assert_array_equal(got[1], want[1])
+    theta, arc = edges._tangent_angles(segs, sigma)
+    monkeypatch.setattr(compiled, "load_kernels", real)
+    theta2, arc2 = edges._tangent_angles(segs, sigma)
+    np.testing.assert_array_equal(theta, theta2)
+    np.testing.assert_array_equal(arc, arc2)
