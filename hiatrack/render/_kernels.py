@@ -298,6 +298,22 @@ def _spans(poly, n_vert, y_lo, n_rows, W, H, xl, xr):
 
 
 @numba.njit(cache=True, error_model="numpy")
+def polygon_row_spans(poly, y_lo, n_rows, W, H):
+    """:func:`~hiatrack.render.synthesis.polygon_spans` of one polygon (V,
+    2) over rows ``y_lo ..``: ``cl, cr`` (n_rows,) int64 (the same
+    crossings, clipped and rounded alike)."""
+    xl = np.empty(n_rows)
+    xr = np.empty(n_rows)
+    _spans(poly, poly.shape[0], y_lo, n_rows, W, H, xl, xr)
+    cl = np.empty(n_rows, np.int64)
+    cr = np.empty(n_rows, np.int64)
+    for i in range(n_rows):
+        cl[i] = int(max(math.ceil(min(max(xl[i], -1.0), float(W))), 0.0))
+        cr[i] = int(min(math.floor(min(max(xr[i], -1.0), float(W))), W - 1.0))
+    return cl, cr
+
+
+@numba.njit(cache=True, error_model="numpy")
 def _window(poly, W, H, rows, nv):
     """Rows of each polygon (P, 2) -> ``rows`` (``y_lo > y_hi``: not drawn)
     and the inclusive pixel box over them all ``(X0, Y0, X1, Y1)``

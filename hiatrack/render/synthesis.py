@@ -1941,8 +1941,13 @@ def _spans_box(poly, size):
     y_hi = int(min(np.floor(poly[:, 1].max()), H - 1))
     if y_hi < y_lo:
         return None
-    cl, cr = polygon_spans(poly[None], np.array([y_lo]), y_hi - y_lo + 1, size)
-    cl, cr = cl[0], cr[0]
+    kern = compiled_kernels()
+    if kern is not None:    # the same spans, compiled
+        cl, cr = kern.polygon_row_spans(np.ascontiguousarray(poly, np.float64), y_lo,
+                                        y_hi - y_lo + 1, W, H)
+    else:
+        cl, cr = polygon_spans(poly[None], np.array([y_lo]), y_hi - y_lo + 1, size)
+        cl, cr = cl[0], cr[0]
     filled = cl <= cr
     if not np.any(filled):
         return None

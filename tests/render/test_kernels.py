@@ -323,3 +323,31 @@ def test_compiled_powers_equal_the_numpy_path():
         np.testing.assert_array_equal(powers(x, p), synthesis._power(p)(x))
     for p in (1.1, 3.3333333333333335, 8.5, 0.3):
         np.testing.assert_array_equal(powers(x, p), [math.pow(v, p) for v in x])
+
+
+def test_row_spans_equal_polygon_spans():
+    """The compiled spans of one polygon are ``polygon_spans``' (random
+    convex polygons, both orientations, partly off the image, repeated
+    vertices)."""
+    from hiatrack.render import _kernels as kern
+
+    rng = np.random.default_rng(13)
+    W, H = 64, 48
+    for trial in range(200):
+        c = rng.uniform(-10, 70, 2)
+        ang = np.sort(rng.uniform(0, 2 * np.pi, int(rng.integers(3, 12))))
+        r = rng.uniform(1, 30)
+        poly = np.stack([c[0] + r * np.cos(ang), c[1] + 0.7 * r * np.sin(ang)], axis=1)
+        if trial % 2:
+            poly = poly[::-1]
+        if trial % 3 == 0:
+            poly = np.concatenate([poly, poly[-1:], poly[-1:]])
+        y_lo = int(max(np.ceil(poly[:, 1].min()), 0))
+        y_hi = int(min(np.floor(poly[:, 1].max()), H - 1))
+        if y_hi < y_lo:
+            continue
+        n = y_hi - y_lo + 1
+        got = kern.polygon_row_spans(np.ascontiguousarray(poly), y_lo, n, W, H)
+        want = synthesis.polygon_spans(poly[None], np.array([y_lo]), n, (W, H))
+        np.testing.assert_array_equal(got[0], want[0][0])
+        np.testing.assert_array_equal(got[1], want[1][0])
