@@ -1132,3 +1132,87 @@ def camera_placements(R_cam, t_cam, R, c):
                                      + Rc[m, 2, i] * tc[m, 2])
     return Rc, tc, places
 
+
+
+@numba.njit(cache=True, error_model="numpy")
+def whole_batch(R_cam, t_cam, Kc, Dc, distorted, near, Rm, cm, index, kind, row,
+                rev_z, rev_rho, rev_drho, rev_cheb,
+                h_shape, h_u, h_v, h_s, h_N, h_grid, h_ring, h_mer, h_planes, h_reach,
+                still_poly, still_places, still_index, surfaces, group, want, W, H, xn, yn,
+                groups):
+    """``render_whole``'s compiled steps in one call: the moving parts'
+    placements (:func:`camera_placements`) and outlines
+    (:func:`revolution_polygons` or :func:`hull_polygons`, instance by
+    instance, so the same polygons), the z-buffer (:func:`whole_contours`)
+    and the pixels by group (:func:`split_groups`).
+
+    Parameters
+    ----------
+    R_cam, t_cam : (C, 3, 3), (C, 3) float64
+        The cameras.
+    Kc, Dc : (C, 4), (C, 12) float64
+        Their intrinsics and distortion.
+    distorted : bool
+        Whether any camera is distorted.
+    near : float
+    Rm, cm : (B, M, 3, 3), (B, M, 3) float64
+        Part -> world transforms of the moving parts in every hypothesis.
+    index, kind, row : (M,) int64
+        Each moving part's part number, outline kind (0 revolution, 1
+        hull) and row of its kind's tables.
+    rev_z, rev_rho, rev_drho, rev_cheb : (S_r, J), (S_r, J), (S_r, J), (S_r, n)
+        The revolution outlines' tables.
+    h_shape, h_u, h_v, h_s, h_N, h_grid, h_ring, h_mer, h_planes, h_reach
+        The hull outlines' (:func:`hull_polygons`; ``h_u``, ``h_v`` shared,
+        the others stacked by row).
+    still_poly, ..., groups
+        As :func:`whole_contours` and :func:`split_groups`.
+
+    Returns
+    -------
+    xy, offsets
+        As :func:`split_groups`.
+    """
+    C = R_cam.shape[0]
+    B, M = Rm.shape[0], Rm.shape[1]
+    n = C * B
+    Kp = np.empty((n, 4))
+    Dp = np.empty((n, 12))
+    for c in range(C):
+        for b in range(B):
+            Kp[c * B + b] = Kc[c]
+            Dp[c * B + b] = Dc[c]
+    polys = []
+    places = []
+    V = 1
+    for j in range(M):
+        Rc, tc, place = camera_placements(R_cam, t_cam, np.ascontiguousarray(Rm[:, j]),
+                                          np.ascontiguousarray(cm[:, j]))
+        r = row[j]
+        if kind[j] == 0:
+            poly = revolution_polygons(rev_z[r], rev_rho[r], rev_drho[r], rev_cheb[r], Rc, tc,
+                                       Kp, Dp, distorted, near)
+        else:
+            poly = hull_polygons(h_shape[r], h_u, h_v, h_s[r], h_N[r], h_grid[r], Rc, tc, Kp,
+                                 Dp, distorted, near, h_ring[r], h_mer[r], h_planes[r],
+                                 h_reach[r])
+        V = max(V, poly.shape[1])
+        polys.append(poly)
+        places.append(place)
+    mpoly = np.empty((C, B, M, V, 2))
+    mplace = np.empty((C, B, M, 12))
+    for j in range(M):
+        poly, place = polys[j], places[j]
+        Vj = poly.shape[1]
+        for c in range(C):
+            for b in range(B):
+                i = c * B + b
+                for k in range(V):
+                    kk = min(k, Vj - 1)
+                    mpoly[c, b, j, k, 0] = poly[i, kk, 0]
+                    mpoly[c, b, j, k, 1] = poly[i, kk, 1]
+                for q in range(12):
+                    mplace[c, b, j, q] = place[i, q]
+    pts, counts = whole_contours(mpoly, mplace, index, still_poly, still_places, still_index,
+                                 surfaces, group, want, W, H, xn, yn)
+    return split_groups(pts, counts, groups)

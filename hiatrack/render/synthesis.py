@@ -1041,6 +1041,7 @@ class Synthesizer:
         if not self.cameras:
             raise HiatrackError("synthesis needs at least one camera")
         self._cams = tuple(_Cam.of(c) for c in self.cameras)
+        self._hull_grid = (n_u, n_v)
         self._outlines = []
         self._surfaces = []
         # One outline and one surface per distinct shape (left and right limbs
@@ -1573,13 +1574,9 @@ class Synthesizer:
         still = np.array([g for g in range(P) if g not in moving], np.int64)
         # The moving parts (in the order of ``mv``) and the still ones,
         # which the kernel takes once for every hypothesis.
-        jobs = self._whole_inputs(kin.rotations[:, list(moved)], kin.centers[:, list(moved)], mv)
+        Rm = np.ascontiguousarray(kin.rotations[:, list(moved)])
+        cm = np.ascontiguousarray(kin.centers[:, list(moved)])
         n_cam = len(self._cams)
-        V = max(poly.shape[3] for _, poly, _ in jobs)
-        polys = np.empty((n_cam, B, len(mv), V, 2))
-        places = np.empty((n_cam, B, len(mv), 12))
-        for index, poly, place in jobs:
-            kern.put_parts(polys, places, np.searchsorted(mv, index), poly, place)
         s_poly, s_place = self._still_inputs(R.reshape(P, 3, 3)[still], c.reshape(P, 3)[still],
                                              still)
         surf, group = self._whole_static(K)
@@ -1587,7 +1584,22 @@ class Synthesizer:
         groups = np.array([person * N_UNITS + u for u in units], np.int64)
         want[groups] = True
         sizes = {cam.size for cam in self._cams}
-        runs = ([list(range(n_cam))] if len(sizes) == 1 else [[ci] for ci in range(n_cam)])
+        if len(sizes) == 1:     # everything in one compiled call
+            W, H = self._cams[0].size
+            xn, yn = self._all_rays()
+            kinds, rows, tables = self._outline_tables(K)
+            xy, offsets = kern.whole_batch(*self._camera_rows_all(), NEAR_MM, Rm, cm, mv,
+                                           kinds[mv], rows[mv], *tables, s_poly, s_place, still,
+                                           surf, group, want, W, H, xn, yn, groups)
+            return xy, offsets, units
+        # Cameras of several image sizes: one z-buffer call per camera.
+        jobs = self._whole_inputs(Rm, cm, mv)
+        V = max(poly.shape[3] for _, poly, _ in jobs)
+        polys = np.empty((n_cam, B, len(mv), V, 2))
+        places = np.empty((n_cam, B, len(mv), 12))
+        for index, poly, place in jobs:
+            kern.put_parts(polys, places, np.searchsorted(mv, index), poly, place)
+        runs = [[ci] for ci in range(n_cam)]
         parts = []
         for cams in runs:
             W, H = self._cams[cams[0]].size
@@ -1600,13 +1612,72 @@ class Synthesizer:
             pts, counts = kern.whole_contours(polys[sel], places[sel], mv, s_poly[sel],
                                               s_place[sel], still, surf, group, want, W, H, xn, yn)
             parts.append(kern.split_groups(pts, counts, groups))
-        if len(parts) == 1:
-            xy, offsets = parts[0]
-            return xy, offsets, units
-        # One run per camera: their pixels one after the other.
+        # Their pixels one after the other.
         shift = np.cumsum([0] + [len(xy) for xy, _ in parts[:-1]])
         return (np.concatenate([xy for xy, _ in parts]),
                 np.concatenate([off + at for (_, off), at in zip(parts, shift)]), units)
+
+    def _all_rays(self):
+        """Every camera's undistorted normalized pixel centres, stacked
+        (n_cam, H W) twice (cameras of one image size)."""
+        key = ("rays", tuple(range(len(self._cams))))
+        if key not in self._kernel_cache:
+            self._kernel_cache[key] = tuple(np.stack([r[i] for r in self._rays]) for i in (0, 1))
+        return self._kernel_cache[key]
+
+    def _camera_rows_all(self):
+        """``whole_batch``'s camera arguments: rotations, translations,
+        intrinsics (n_cam, 4), distortion (n_cam, 12), whether any is
+        distorted."""
+        if "camera rows all" not in self._kernel_cache:
+            stack = _CamStack(self._cams)
+            self._kernel_cache["camera rows all"] = (*self._camera_stack(),
+                                                     np.ascontiguousarray(stack.Kp),
+                                                     np.ascontiguousarray(stack.Dp),
+                                                     bool(stack.distorted))
+        return self._kernel_cache["camera rows all"]
+
+    def _outline_tables(self, K):
+        """Each of K people's parts' outline kind (0 revolution, 1 hull) and
+        row of its kind's tables (K*11,), and the tables stacked
+        (``whole_batch``'s ``rev_*`` and ``h_*`` arguments)."""
+        key = ("outline tables", K)
+        if key not in self._kernel_cache:
+            kern = compiled_kernels()
+            revs, hulls, kinds, rows = [], [], [], []
+            for g in range(K * N_PARTS):
+                o = self._outline(g // N_PARTS, g % N_PARTS)
+                own = revs if isinstance(o, _RevolutionOutline) else hulls
+                if not any(o is x for x in own):
+                    own.append(o)
+                kinds.append(0 if own is revs else 1)
+                rows.append(next(i for i, x in enumerate(own) if x is o))
+            for o in hulls:
+                if o._tables is None:
+                    o._tables = kern.hull_tables(o._shape_row, o.u, o.v, o.N, o._grid)
+            n_t, n_s = (len(revs[0].z), len(revs[0].cheb)) if revs else (2, 2)
+            rev = (np.array([o.z for o in revs]).reshape(-1, n_t),
+                   np.array([o.rho for o in revs]).reshape(-1, n_t),
+                   np.array([o.drho for o in revs]).reshape(-1, n_t),
+                   np.array([o.cheb for o in revs]).reshape(-1, n_s))
+            if hulls:
+                h0 = hulls[0]
+                hull = (np.array([o._shape_row for o in hulls]), h0.u, h0.v,
+                        np.array([o.s for o in hulls]), np.array([o.N for o in hulls]),
+                        np.array([o._grid for o in hulls]),
+                        np.array([o._tables[0] for o in hulls]),
+                        np.array([o._tables[1] for o in hulls]),
+                        np.array([o._tables[2] for o in hulls]),
+                        np.array([o._tables[3] for o in hulls], np.float64))
+            else:
+                n_u, n_v = self._hull_grid
+                hull = (np.empty((0, 8)), np.zeros(n_u), np.zeros(n_v), np.empty((0, n_u, n_v)),
+                        np.empty((0, n_u, n_v, 3)), np.empty((0, 1, 3)), np.empty((0, 2, n_u)),
+                        np.empty((0, 2, n_v)), np.empty((0, 3, n_u, n_v)), np.empty(0))
+            tables = tuple(np.ascontiguousarray(a, np.float64) for a in rev + hull)
+            self._kernel_cache[key] = (np.array(kinds, np.int64), np.array(rows, np.int64),
+                                       tables)
+        return self._kernel_cache[key]
 
     def _whole_static(self, K):
         """Surface rows (K*11, 12) and groups ``person * 5 + unit`` (K*11,)
