@@ -102,6 +102,8 @@ N_UNITS = len(UNIT_NAMES)
 UNIT_PARTS = tuple(tuple(int(k) for k in np.flatnonzero(UNIT_INDEX_OF_PART == u))
                    for u in range(N_UNITS))
 _UNIT_POSE_INDEX = {u: np.array([POSE_INDEX[n] for n in UNIT_PARAMETERS[u]]) for u in UNIT_NAMES}
+#: Pose parameters a unit's hypotheses leave alone, per unit index.
+_UNIT_FIXED = tuple(~np.isin(np.arange(N_POSE), _UNIT_POSE_INDEX[u]) for u in UNIT_NAMES)
 #: Closest distance (mm, camera frame z) at which a part is drawn.
 NEAR_MM = 1.0
 #: (part, placement) outlines of parts that do not move kept by ``render_whole``
@@ -1478,8 +1480,7 @@ class Synthesizer:
         if hyp.ndim != 2 or hyp.shape[1] != N_POSE or not np.all(np.isfinite(hyp)):
             raise HiatrackError(f"synthesis: hypotheses must be (N, {N_POSE}) finite numbers")
         if unit != 0:
-            fixed = np.ones(N_POSE, bool)
-            fixed[_UNIT_POSE_INDEX[UNIT_NAMES[unit]]] = False
+            fixed = _UNIT_FIXED[unit]
             if np.any(hyp[:, fixed] != base[person, fixed]):
                 raise HiatrackError(f"synthesis: hypotheses for {UNIT_NAMES[unit]} change "
                                     "parameters outside that unit")
@@ -1560,29 +1561,33 @@ class Synthesizer:
             (:meth:`render_changed_units` then).
         """
         kern = compiled_kernels()
-        if kern is None or len(self._check_poses(base_poses)) * N_PARTS > 63:
+        if kern is None:
             return None
         base, unit, moved, units, hyp = self._unit_request(base_poses, person, unit, hypotheses,
                                                            units)
         K = len(base)
+        if K * N_PARTS > 63:
+            return None
         B, P = len(hyp), K * N_PARTS
-        R, c = self._kinematics(base)
         # A limb's hypotheses move only that limb's parts.
         kin = self._model(person).forward_kinematics(hyp, limbs=None if unit == 0 else (unit - 1,))
-        mv = np.array([person * N_PARTS + k for k in moved])
-        moving = set(mv.tolist())
-        still = np.array([g for g in range(P) if g not in moving], np.int64)
+        mv, still, want, groups = self._whole_request(K, person, moved, units)
         # The moving parts (in the order of ``mv``) and the still ones,
-        # which the kernel takes once for every hypothesis.
+        # which the kernel takes once for every hypothesis (kept by base).
         Rm = np.ascontiguousarray(kin.rotations[:, list(moved)])
         cm = np.ascontiguousarray(kin.centers[:, list(moved)])
         n_cam = len(self._cams)
-        s_poly, s_place = self._still_inputs(R.reshape(P, 3, 3)[still], c.reshape(P, 3)[still],
-                                             still)
+        bases = self._kernel_cache.setdefault("still by base", {})
+        key = (base.tobytes(), person, unit)
+        got = bases.get(key)
+        if got is None:
+            R, c = self._kinematics(base)
+            got = self._still_inputs(R.reshape(P, 3, 3)[still], c.reshape(P, 3)[still], still)
+            if len(bases) >= _STILL_SETS:
+                bases.pop(next(iter(bases)))
+            bases[key] = got
+        s_poly, s_place = got
         surf, group = self._whole_static(K)
-        want = np.zeros(K * N_UNITS, bool)
-        groups = np.array([person * N_UNITS + u for u in units], np.int64)
-        want[groups] = True
         sizes = {cam.size for cam in self._cams}
         if len(sizes) == 1:     # everything in one compiled call
             W, H = self._cams[0].size
@@ -1616,6 +1621,20 @@ class Synthesizer:
         shift = np.cumsum([0] + [len(xy) for xy, _ in parts[:-1]])
         return (np.concatenate([xy for xy, _ in parts]),
                 np.concatenate([off + at for (_, off), at in zip(parts, shift)]), units)
+
+    def _whole_request(self, K, person, moved, units):
+        """The global indices of the moving parts (ascending) and of the
+        still ones, the wanted groups as a mask (K * 5,) and as indices."""
+        key = ("request", K, person, tuple(moved), tuple(units))
+        if key not in self._kernel_cache:
+            mv = np.array([person * N_PARTS + k for k in moved], np.int64)
+            still = np.array([g for g in range(K * N_PARTS) if g not in set(mv.tolist())],
+                             np.int64)
+            groups = np.array([person * N_UNITS + u for u in units], np.int64)
+            want = np.zeros(K * N_UNITS, bool)
+            want[groups] = True
+            self._kernel_cache[key] = (mv, still, want, groups)
+        return self._kernel_cache[key]
 
     def _all_rays(self):
         """Every camera's undistorted normalized pixel centres, stacked
