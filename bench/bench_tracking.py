@@ -60,6 +60,7 @@ def plain_seconds_per_hypothesis(tracker, scene, poses, n=12) -> float:
 #: (label, module, attribute) of the timed components of the breakdown; a
 #: class attribute as "Class.method".
 COMPONENTS = (
+    ("hypotheses' outlines and z-buffer (compiled)", "hiatrack.render._kernels", "whole_batch"),
     ("z-buffer and contours (compiled)", "hiatrack.render._kernels", "whole_contours"),
     ("part outlines (compiled)", "hiatrack.render._kernels", "hull_polygons"),
     ("part outlines (compiled)", "hiatrack.render._kernels", "revolution_polygons"),

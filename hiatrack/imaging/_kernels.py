@@ -2,7 +2,8 @@
 of hypotheses, and both terms of eq. 3.10 in one call
 (:func:`hiatrack.imaging.score.camera_terms`), and that for every camera
 at once (:func:`camera_batch_terms`); and the continued chain coordinates
-of the edge grouping's tangent angles (:func:`continued_coordinates`).
+of the edge grouping's tangent angles (:func:`continued_coordinates`), and the
+thinning of edge linking (:func:`thin_simple_points`).
 
 This module imports numba at its top: import it only through
 :func:`hiatrack.imaging.score.compiled_scoring`, which returns None when
@@ -321,3 +322,39 @@ def continued_coordinates(points, starts, lengths, closed, radius, out):
                 b = -1.0 if (low or high) else 0.0
                 for c in range(2):
                     out[c, first + i, k] = a * points[first + m, c] + b * points[first + r, c]
+
+
+@numba.njit(cache=True)
+def thin_simple_points(flat, index, offsets, removable, width):
+    """:func:`hiatrack.imaging.edges._thin`'s passes on the padded flat
+    image ``flat`` (uint8, changed in place) from its set pixels ``index``
+    (ascending): in each pass the four parity classes in turn, each
+    pixel's 8-neighbour code (bit k: ``flat[i + offsets[k]]``) looked up in
+    ``removable``; no two pixels of a class are neighbours, so deleting
+    them one by one is deleting them together. Returns the pixels left
+    (ascending) once a pass deletes none."""
+    while True:
+        removed = 0
+        for c in range(4):
+            for i in index:
+                if (i % width) % 2 + 2 * ((i // width) % 2) != c:
+                    continue
+                code = 0
+                for k in range(offsets.size):
+                    code |= np.int64(flat[i + offsets[k]]) << k
+                if removable[code]:
+                    flat[i] = 0
+                    removed += 1
+        if removed == 0:
+            return index
+        n = 0
+        for i in index:
+            if flat[i] != 0:
+                n += 1
+        kept = np.empty(n, index.dtype)
+        n = 0
+        for i in index:
+            if flat[i] != 0:
+                kept[n] = i
+                n += 1
+        index = kept

@@ -502,6 +502,13 @@ def _thin(edges: np.ndarray):
     flat_image = padded.reshape(-1)
     offsets = _NEIGHBOURS[:, 1] * (W + 2) + _NEIGHBOURS[:, 0]
     index = np.flatnonzero(flat_image)
+    from hiatrack.compiled import load_kernels
+
+    kern = load_kernels("hiatrack.imaging._kernels")
+    if kern is not None:     # the same passes, compiled
+        index = kern.thin_simple_points(flat_image, index, offsets.astype(np.int64),
+                                        _REMOVABLE, W + 2)
+        return padded, index
     while True:
         parity = (index % (W + 2)) % 2 + 2 * ((index // (W + 2)) % 2)
         removed = 0

@@ -650,3 +650,24 @@ def test_compiled_continued_coordinates_equal_numpy(sigma, monkeypatch):
     theta2, arc2 = edges._tangent_angles(segs, sigma)
     np.testing.assert_array_equal(theta, theta2)
     np.testing.assert_array_equal(arc, arc2)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_compiled_thinning_equals_numpy(seed, monkeypatch):
+    """The compiled thinning passes delete the same pixels as the numpy
+    ones (blobs and Canny edges)."""
+    from hiatrack import compiled
+    from hiatrack.imaging import edges as edges_module
+
+    if compiled.load_kernels("hiatrack.imaging._kernels") is None:
+        pytest.skip("numba not available")
+    blobs = random_blobs(seed)
+    for edges in (blobs, cv2.Canny(blobs.astype(np.uint8) * 255, 50, 100) > 0):
+        got_image, got_index = edges_module._thin(edges)
+        real = compiled.load_kernels
+        monkeypatch.setattr(compiled, "load_kernels",
+                            lambda m: None if m == "hiatrack.imaging._kernels" else real(m))
+        want_image, want_index = edges_module._thin(edges)
+        monkeypatch.setattr(compiled, "load_kernels", real)
+        np.testing.assert_array_equal(got_image, want_image)
+        np.testing.assert_array_equal(got_index, want_index)
