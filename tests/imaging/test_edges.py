@@ -662,11 +662,14 @@ def test_compiled_thinning_equals_numpy(seed, monkeypatch):
     if compiled.load_kernels("hiatrack.imaging._kernels") is None:
         pytest.skip("numba not available")
     blobs = random_blobs(seed)
+    real = compiled.load_kernels
+
+    def numpy_only(module):
+        return None if module == "hiatrack.imaging._kernels" else real(module)
+
     for edges in (blobs, cv2.Canny(blobs.astype(np.uint8) * 255, 50, 100) > 0):
         got_image, got_index = edges_module._thin(edges)
-        real = compiled.load_kernels
-        monkeypatch.setattr(compiled, "load_kernels",
-                            lambda m: None if m == "hiatrack.imaging._kernels" else real(m))
+        monkeypatch.setattr(compiled, "load_kernels", numpy_only)
         want_image, want_index = edges_module._thin(edges)
         monkeypatch.setattr(compiled, "load_kernels", real)
         np.testing.assert_array_equal(got_image, want_image)
