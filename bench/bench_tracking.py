@@ -144,6 +144,7 @@ def breakdown(recording: Path, n_frames: int, label: str) -> None:
     layout, tracker, bgs, poses = setup(recording)
     tracker.synth.render(poses)
     tracker.synth.render_whole(poses, 0, poses[:1])
+    tracker.step(frame_images(layout, 0), bgs, poses)
     frames = [frame_images(layout, t) for t in range(1, n_frames + 1)]
     with Breakdown() as b:
         t0 = time.perf_counter()
@@ -166,10 +167,12 @@ def breakdown(recording: Path, n_frames: int, label: str) -> None:
 def bench(recording: Path, n_frames: int, label: str) -> None:
     layout, tracker, bgs, poses = setup(recording)
     # Load the compiled kernels (numba's cache; compiled on a fresh clone's
-    # first run) outside the timings: once per process.
+    # first run) outside the timings, once per process: frame 0 tracked
+    # once (each kernel loads on its first call) and forgotten.
     t0 = time.perf_counter()
     tracker.synth.render(poses)
     tracker.synth.render_whole(poses, 0, poses[:1])
+    tracker.step(frame_images(layout, 0), bgs, poses)
     warm = time.perf_counter() - t0
     t_total, t_cpu, t_analysis, evals = 0.0, 0.0, 0.0, 0
     for t in range(1, n_frames + 1):

@@ -1216,3 +1216,75 @@ def whole_batch(R_cam, t_cam, Kc, Dc, distorted, near, Rm, cm, index, kind, row,
     pts, counts = whole_contours(mpoly, mplace, index, still_poly, still_places, still_index,
                                  surfaces, group, want, W, H, xn, yn)
     return split_groups(pts, counts, groups)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def front_rays(surface, places, h, xn, yn, out):
+    """:meth:`_Surface.front <hiatrack.render.synthesis._Surface.front>` of
+    many rays (:func:`_front` each): ray ``i`` of instance ``h[i]`` (placement
+    row ``places[h[i]]``, :func:`_front`'s 12 numbers) through the undistorted
+    normalized pixel ``(xn[i], yn[i])``; fills ``out`` (M,)."""
+    for i in range(h.size):
+        out[i] = _front(surface, places[h[i]], xn[i], yn[i])
+
+
+@numba.njit(cache=True, error_model="numpy")
+def before_rays(surface, revolution, rx2, rmax2, places, frames, h, xn, yn, D, out):
+    """:meth:`_Surface.before <hiatrack.render.synthesis._Surface.before>`'s
+    test of rays whose depth range leaves it open (``_before_frame``, or
+    ``_before_revolution`` for parts of revolution; the same operations):
+    does ray ``i`` of instance ``h[i]`` meet the part before depth ``D[i]``?
+    ``places`` as :func:`front_rays`; ``frames`` (B, 6) each instance's z
+    axis and centre in the camera frame; fills ``out`` (M,) bool."""
+    L, t1 = surface[S_L], surface[S_T1]
+    b, c = surface[S_B], surface[S_C]
+    hx, hy, hz = surface[S_HX], surface[S_HY], surface[S_HZ]
+    codes = _codes(surface)
+    for i in range(h.size):
+        k = h[i]
+        x, y, d = xn[i], yn[i], D[i]
+        if not revolution:
+            ox, oy, oz, dx, dy, dz = _ray(places[k], x, y)
+            px, py, pz = ox + d * dx, oy + d * dy, oz + d * dz
+            if abs(pz) > hz:
+                out[i] = pz * dz > 0.0
+            elif abs(px) > hx:
+                out[i] = px * dx > 0.0
+            elif abs(py) > hy:
+                out[i] = py * dy > 0.0
+            else:
+                F, dF = _eval(surface, px, py, pz, dx, dy, dz, codes)
+                out[i] = (F < 1.0) or (dF > 0.0)
+            continue
+        ax, ay, az = frames[k, 0], frames[k, 1], frames[k, 2]
+        cx, cy, cz = frames[k, 3], frames[k, 4], frames[k, 5]
+        wx, wy, wz = d * x - cx, d * y - cy, d - cz
+        zeta = ax * wx + ay * wy + az * wz
+        dzeta = ax * x + ay * y + az
+        rho2 = wx * wx + wy * wy + wz * wz - zeta * zeta
+        drho2 = 2.0 * (wx * x + wy * y + wz - zeta * dzeta)
+        if abs(zeta) > L:
+            out[i] = zeta * dzeta > 0.0
+            continue
+        if rho2 > rmax2:
+            out[i] = drho2 > 0.0
+            continue
+        Z = zeta / L
+        dZ = dzeta / L
+        if t1 != 0.0:
+            f = 1.0 + t1 * Z
+            G = rho2 / (rx2 * f * f)
+            dG = drho2 / (rx2 * f * f) - 2.0 * G * t1 * dZ / f
+        else:
+            G, dG = rho2 / rx2, drho2 / rx2
+        if b == 2.0:
+            F, dF = G * G, 2.0 * G * dG
+        elif b == 1.0:
+            F, dF = G, dG
+        else:
+            G = max(G, 1e-300)
+            F, dF = _pow(G, b, codes[2]), b * _pow(G, b - 1.0, codes[3]) * dG
+        aZ = abs(Z)
+        F = F + _pow(aZ, c, codes[4])
+        dF = dF + c * _pow(aZ, c - 1.0, codes[5]) * _sign(Z) * dZ
+        out[i] = (F < 1.0) or (dF > 0.0)

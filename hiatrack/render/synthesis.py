@@ -74,6 +74,7 @@ the top-left pixel, x right, y down).
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import numpy as np
 
@@ -647,6 +648,9 @@ class _Surface:
         while 2 * m <= self.c + 1e-12 and m < 8:
             m *= 2
         self.m = m
+        #: The compiled kernels' surface row (:data:`hiatrack.render._kernels.N_SURFACE`).
+        self.row = np.array([self.L, self.rx, self.ry, self.t1, self.t2, *self.half, self.a,
+                             self.b, self.c, self.m], np.float64)
 
     def _root(self, F):
         r = F
@@ -724,6 +728,13 @@ class _Surface:
         -------
         z : (M,) float64, mm
         """
+        kern = compiled_kernels()
+        if kern is not None:    # the same steps ray by ray, compiled
+            z = np.empty(np.size(xn))
+            hh = np.zeros(z.size, np.int64) if h is None else np.asarray(h, np.int64)
+            kern.front_rays(self.row, pl.rows, hh, np.ascontiguousarray(xn, np.float64),
+                            np.ascontiguousarray(yn, np.float64), z)
+            return z
         if xn.size > _RAY_CHUNK:
             return np.concatenate([
                 self.front(pl, None if h is None else h[a:a + _RAY_CHUNK], xn[a:a + _RAY_CHUNK],
@@ -797,6 +808,16 @@ class _Surface:
         res = D > pl.take(pl.zhi, h)
         sel = np.flatnonzero(~res & (D >= pl.take(pl.zlo, h)))
         if not sel.size:
+            return res
+        kern = compiled_kernels()
+        if kern is not None:    # the same tests, compiled
+            hh = np.zeros(sel.size, np.int64) if h is None else np.asarray(h, np.int64)[sel]
+            f = flat[sel]
+            out = np.empty(sel.size, bool)
+            kern.before_rays(self.row, self.revolution, self.rx2, self.rmax2, pl.rows,
+                             pl.frames, hh, table[0][f], table[1][f],
+                             np.ascontiguousarray(D[sel], np.float64), out)
+            res[sel] = out
             return res
         test = self._before_revolution if self.revolution else self._before_frame
         with np.errstate(all="ignore"):
@@ -901,6 +922,17 @@ class _Placed:
     def subset(self, sl) -> _Placed:
         """Instances ``sl`` (a slice)."""
         return _Placed(*(getattr(self, f.name)[..., sl] for f in dataclasses.fields(self)))
+
+    @functools.cached_property
+    def rows(self) -> np.ndarray:
+        """(B, 12) each instance's rotation (row-major) and camera centre in
+        the part frame (the compiled kernels' placements)."""
+        return np.ascontiguousarray(np.concatenate([self.R9, self.origin]).T)
+
+    @functools.cached_property
+    def frames(self) -> np.ndarray:
+        """(B, 6) each instance's z axis and centre in the camera frame."""
+        return np.ascontiguousarray(np.concatenate([self.axis, self.tc]).T)
 
     @staticmethod
     def take(v, h):

@@ -351,3 +351,43 @@ def test_row_spans_equal_polygon_spans():
         want = synthesis.polygon_spans(poly[None], np.array([y_lo]), n, (W, H))
         np.testing.assert_array_equal(got[0], want[0][0])
         np.testing.assert_array_equal(got[1], want[1][0])
+
+
+def test_compiled_front_and_before_equal_numpy(synth, monkeypatch):
+    """``_Surface.front`` and ``_Surface.before`` by the compiled kernels
+    equal the numpy path: to the bit for every part whose exponents are
+    multiples of 1/4, within 1e-9 mm for the neck (libm's ``pow`` against
+    numpy's); the same tests of depths around the front (random placements
+    of every part, rays through and beside it)."""
+    rng = np.random.default_rng(9)
+    H = W = 16
+    table = tuple(rng.uniform(-0.3, 0.3, (2, H * W)))
+    for person_part in range(11):
+        surface = synth._surface(0, person_part)
+        Rs, ts = [], []
+        for _ in range(6):
+            C = rng.normal(0, 1, 3)
+            C *= rng.uniform(300, 1500) / np.linalg.norm(C)
+            z_axis = -C / np.linalg.norm(C)
+            x_axis = np.cross(z_axis, rng.normal(0, 1, 3))
+            x_axis /= np.linalg.norm(x_axis)
+            R = np.stack([x_axis, np.cross(z_axis, x_axis), z_axis])     # part -> camera
+            Rs.append(R)
+            ts.append(-R @ C)
+        place = synthesis._Placed.of(surface, np.array(Rs), np.array(ts))
+        flat = rng.integers(0, H * W, 300)
+        h = rng.integers(0, 6, 300)
+        xn, yn = table[0][flat], table[1][flat]
+        got = surface.front(place, h, xn, yn)
+        D = got + rng.choice([-5.0, -1e-3, 0.0, 1e-3, 5.0], 300)
+        got_before = surface.before(place, h, D, flat, table)
+        with monkeypatch.context() as m:
+            m.setattr(synthesis, "compiled_kernels", lambda: None)
+            want = surface.front(place, h, xn, yn)
+            want_before = surface.before(place, h, D, flat, table)
+        quarter = all(abs(4 * p - round(4 * p)) < 1e-12 for p in (surface.a, surface.b, surface.c))
+        if quarter:
+            np.testing.assert_array_equal(got, want)
+        else:
+            np.testing.assert_allclose(got, want, rtol=0, atol=1e-9)
+        np.testing.assert_array_equal(got_before, want_before)
