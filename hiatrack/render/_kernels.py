@@ -314,11 +314,12 @@ def polygon_row_spans(poly, y_lo, n_rows, W, H):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _window(poly, W, H, rows, nv):
+def _window(poly, W, H, rows, nv, cols):
     """Rows of each polygon (P, 2) -> ``rows`` (``y_lo > y_hi``: not drawn)
     and the inclusive pixel box over them all ``(X0, Y0, X1, Y1)``
     (``X1 < X0`` when nothing is drawn); polygon ``p``'s vertices are
-    ``poly[p, :nv[p]]``."""
+    ``poly[p, :nv[p]]``; ``cols`` (P, 2) each drawn polygon's columns, one
+    more on either side (for the rounding of its crossings)."""
     X0, Y0, X1, Y1 = W, H, -1, -1
     for p in range(poly.shape[0]):
         rows[p, 0], rows[p, 1] = 0, -1
@@ -338,6 +339,7 @@ def _window(poly, W, H, rows, nv):
         if hi < lo:
             continue
         rows[p, 0], rows[p, 1] = lo, hi
+        cols[p, 0], cols[p, 1] = int(math.ceil(xmin)) - 1, int(math.floor(xmax)) + 1
         Y0, Y1 = min(Y0, lo), max(Y1, hi)
         X0 = min(X0, max(int(math.ceil(xmin)), 0))
         X1 = max(X1, min(int(math.floor(xmax)), W - 1))
@@ -380,7 +382,7 @@ def _depth(r, cc, X0, Y0, W, lab, places, surfaces, xn, yn, zb, zset, zlo, zhi):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _one_view(poly, places, surfaces, group, same, want, W, H, xn, yn, rows, nv, box, out):
+def _one_view(poly, places, surfaces, group, same, want, W, H, xn, yn, rows, nv, cols, box, out):
     """Contour pixels ``(x, y, group)`` of one hypothesis in one camera
     into ``out``; returns how many. Only the pixels of ``box`` are drawn:
     it must hold every pixel of the wanted groups and 2 more around them
@@ -407,7 +409,7 @@ def _one_view(poly, places, surfaces, group, same, want, W, H, xn, yn, rows, nv,
     ray = np.empty((P, 6))                # each covering part's ray in its frame
     for p in range(P):
         y_lo, y_hi = max(rows[p, 0], Y0), min(rows[p, 1], Y1)   # the window's rows
-        if y_hi < y_lo:
+        if y_hi < y_lo or cols[p, 1] < X0 or cols[p, 0] > X1:
             continue
         n_rows = y_hi - y_lo + 1
         _spans(poly[p], nv[p], y_lo, n_rows, W, H, xl, xr)
@@ -623,6 +625,7 @@ def whole_contours(poly, places, index, still_poly, still_places, still_index, s
                 same[p] |= np.int64(1) << k
     rows = np.empty((P, 2), np.int64)
     nv = np.empty(P, np.int64)
+    cols = np.empty((P, 2), np.int64)
     box = np.empty(4, np.int64)
     counts = np.zeros(n, np.int64)
     out = np.empty((4096, 3), np.int32)
@@ -636,7 +639,7 @@ def whole_contours(poly, places, index, still_poly, still_places, still_index, s
             for j in range(still_index.size):
                 _take_polygon(still_poly[ci, j], cur, nv, still_index[j])
                 cur_places[still_index[j]] = still_places[ci, j]
-        X0, Y0, X1, Y1 = _window(cur, W, H, rows, nv)
+        X0, Y0, X1, Y1 = _window(cur, W, H, rows, nv, cols)
         if X1 < X0:
             continue
         # Only around the wanted groups' parts (a limb's hypotheses: the
@@ -653,7 +656,7 @@ def whole_contours(poly, places, index, still_poly, still_places, still_index, s
             grown[:n_out] = out[:n_out]
             out = grown
         counts[it] = _one_view(cur, cur_places, surfaces, group, same, want, W, H,
-                               xn[ci], yn[ci], rows, nv, box, out[n_out:])
+                               xn[ci], yn[ci], rows, nv, cols, box, out[n_out:])
         n_out += counts[it]
     out = out[:n_out]
     return out, counts.reshape(C, B)

@@ -17,9 +17,12 @@ torso's contour); those few pixels of the other unit are not re-scored
 (``exact=True`` re-synthesizes every unit of the stage for every
 neighbour, at several times the cost). A neighbour that changes a torso
 parameter moves the whole person, and every unit of the stage is scored.
-Either way the hypotheses are synthesized by ``Synthesizer.render_whole``
-(every part drawn into a compiled z-buffer per hypothesis and camera; the
-outlines of the parts that do not move are computed once).
+Either way the hypotheses are synthesized by ``Synthesizer.whole_points``
+(every part drawn into a compiled z-buffer per hypothesis and camera, the
+whole batch in one compiled call; the outlines of the parts that do not
+move are computed once) and scored by
+:func:`~hiatrack.imaging.score.score_points` (every camera in one compiled
+call per unit); without numba, ``render_whole`` and ``score_changed``.
 """
 
 from __future__ import annotations
