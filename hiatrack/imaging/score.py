@@ -205,6 +205,7 @@ def score_points(points, offsets, scene: SceneEdges, person: int, units,
         Per hypothesis and unit, the sum over cameras of the undirected
         chamfer distance (the same numbers as :func:`score_changed`).
     """
+    points = np.ascontiguousarray(np.asarray(points).reshape(-1, 2))
     offsets = np.asarray(offsets, np.int64)
     n_cam, n_units, n1 = offsets.shape
     if n_cam != scene.n_cameras:

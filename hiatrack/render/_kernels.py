@@ -49,6 +49,11 @@ numba cannot be imported (the numpy path then runs instead), so that
   inputs assembled (every part's polygon padded to one size) and its output
   split by unit, camera by camera (plain copies in one call each, instead
   of many small numpy ones).
+* :func:`whole_batch`: a batch's placements, outlines, z-buffer and split
+  in one call (cameras of one image size).
+* :func:`polygon_row_spans`, :func:`front_rays` and :func:`before_rays`:
+  the row spans, front depths and order tests of
+  :meth:`Synthesizer.render <hiatrack.render.synthesis.Synthesizer.render>`.
 
 No ``fastmath``: LLVM neither reassociates nor fuses, so the same
 operations give the numpy path's numbers. ``error_model="numpy"``: a
