@@ -2,7 +2,9 @@
 budgets (200 + 500 + 400 = 1,100 hypotheses per frame and person).
 
 Tracks a few frames of the bundled ``two-elbow-rotation`` recording (4
-cameras, 320x240) from its true first pose, and the same frames of a
+cameras, 320x240) from its true first pose (frame 0 tracked once before
+the timings: the compiled kernels load on their first call), and the same
+frames of a
 640x480 rendering of that motion made on the fly (``hiatrack synth
 recording``, into a temporary folder). Compared, in the same run, with a
 plain implementation of the evaluation: every hypothesis synthesized in
