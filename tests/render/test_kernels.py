@@ -103,22 +103,23 @@ def test_render_whole_checks_and_falls_back(model, synth, monkeypatch):
     assert sorted(synth.render_whole(pose[None], 0, whole)) == [0, 1, 2, 3, 4]
 
 
-def test_whole_points_are_render_whole_unsplit(model, synth):
-    """``whole_points`` gives the pixels of ``render_whole``'s views, camera
-    by camera and unit by unit."""
+def test_whole_points_are_the_numpy_contours_unsplit(model, synth):
+    """``whole_points`` gives, camera by camera and unit by unit, the
+    contours of the numpy path (``render_changed_units``), one block of
+    pixels after the other."""
     rng = np.random.default_rng(5)
     pose = open_pose(model, rng)
-    hyp = moved(pose, 0, rng, 3)
+    hyp = moved(pose, 0, rng, 6)
     units = (0, 2)
     xy, offsets, got_units = synth.whole_points(pose[None], 0, hyp, units)
-    assert got_units == units and offsets.shape == (len(synth.cameras), 2, 4)
-    views = synth.render_whole(pose[None], 0, hyp, units=units)
-    for c in range(len(synth.cameras)):
-        for k, u in enumerate(units):
-            at = offsets[c, k]
-            np.testing.assert_array_equal(xy[at[0]:at[-1]], views[u][c].points)
-            np.testing.assert_array_equal(at - at[0], views[u][c].offsets)
-    assert offsets[-1, -1, -1] == len(xy)
+    assert got_units == units and offsets.shape == (len(synth.cameras), 2, 7)
+    assert offsets[0, 0, 0] == 0 and offsets[-1, -1, -1] == len(xy)
+    assert np.all(np.diff(offsets.reshape(-1)) >= 0)
+    got = {u: [synthesis.ChangedView(cam.name, cam.size, xy[offsets[c, k, 0]:offsets[c, k, -1]],
+                                     offsets[c, k] - offsets[c, k, 0])
+               for c, cam in enumerate(synth.cameras)] for k, u in enumerate(units)}
+    want = synth.render_changed_units(pose[None], 0, 0, hyp, units=units)
+    assert_same(got, want, len(hyp))
 
 
 def test_whole_points_with_cameras_of_two_sizes(model):
