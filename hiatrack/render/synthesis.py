@@ -110,8 +110,8 @@ NEAR_MM = 1.0
 #: (part, placement) outlines of parts that do not move kept by ``render_whole``
 #: (64 bases' worth).
 _STILL_OUTLINES = 64 * N_PARTS
-#: Sets of still parts' outlines kept assembled by ``render_whole`` (a stage's
-#: children of one unit share them).
+#: Sets of still parts' outlines kept assembled by ``render_whole``, by the
+#: base parameters that place them (a stage's parents along one limb share them).
 _STILL_SETS = 32
 #: Poses whose forward kinematics render_whole keeps (per Synthesizer).
 _KEPT_KINEMATICS = 256
@@ -417,6 +417,13 @@ class _HullOutline:
         self._grid = np.ascontiguousarray(np.stack([self.gx, self.gy, self.gz], axis=1))
         self._tables = None     # hull_tables of the compiled kernel, on first use
 
+    def tables(self, kern) -> tuple:
+        """The compiled kernel's per-shape tables
+        (:func:`hiatrack.render._kernels.hull_tables`), on first use."""
+        if self._tables is None:
+            self._tables = kern.hull_tables(self._shape_row, self.u, self.v, self.N, self._grid)
+        return self._tables
+
     def _generator(self, C):
         """Contour-generator points (M, 3), part frame, and the instance of
         each (M,) int64, ascending, for camera centres C (B, 3)."""
@@ -446,13 +453,10 @@ class _HullOutline:
         kern = compiled_kernels()
         if kern is not None:
             Kp, Dp, distorted = _camera_rows(cam, len(Rc))
-            if self._tables is None:
-                self._tables = kern.hull_tables(self._shape_row, self.u, self.v, self.N,
-                                                self._grid)
             return kern.hull_polygons(self._shape_row, self.u, self.v, self.s, self.N,
                                       self._grid, np.ascontiguousarray(Rc, np.float64),
                                       np.ascontiguousarray(tc, np.float64), Kp, Dp, distorted,
-                                      NEAR_MM, *self._tables)
+                                      NEAR_MM, *self.tables(kern))
 
         B = len(Rc)
         Zg = (Rc[:, 2, 0, None] * self.gx + Rc[:, 2, 1, None] * self.gy
@@ -479,6 +483,18 @@ class _HullOutline:
             idx = cv2.convexHull(q.astype(np.float32), returnPoints=False)[:, 0]
             out.append(q[idx])
         return out
+
+
+def _without_unit(base, person: int, unit: int) -> np.ndarray:
+    """``base`` (K, 22) with the parameters of ``person``'s ``unit`` zeroed
+    (the whole person for unit 0): what the parts that do not move depend
+    on."""
+    masked = base.copy()
+    if unit == 0:
+        masked[person] = 0.0
+    else:
+        masked[person, _UNIT_POSE_INDEX[UNIT_NAMES[unit]]] = 0.0
+    return masked
 
 
 def _camera_rows(cam, B):
@@ -1605,12 +1621,13 @@ class Synthesizer:
         kin = self._model(person).forward_kinematics(hyp, limbs=None if unit == 0 else (unit - 1,))
         mv, still, want, groups = self._whole_request(K, person, moved, units)
         # The moving parts (in the order of ``mv``) and the still ones,
-        # which the kernel takes once for every hypothesis (kept by base).
+        # which the kernel takes once for every hypothesis (kept by the
+        # base's parameters that place them).
         Rm = np.ascontiguousarray(kin.rotations[:, list(moved)])
         cm = np.ascontiguousarray(kin.centers[:, list(moved)])
         n_cam = len(self._cams)
         bases = self._kernel_cache.setdefault("still by base", {})
-        key = (base.tobytes(), person, unit)
+        key = (_without_unit(base, person, unit).tobytes(), person, unit)
         got = bases.get(key)
         if got is None:
             R, c = self._kinematics(base)
@@ -1703,9 +1720,7 @@ class Synthesizer:
                     own.append(o)
                 kinds.append(0 if own is revs else 1)
                 rows.append(next(i for i, x in enumerate(own) if x is o))
-            for o in hulls:
-                if o._tables is None:
-                    o._tables = kern.hull_tables(o._shape_row, o.u, o.v, o.N, o._grid)
+            hull_tables = [o.tables(kern) for o in hulls]
             n_t, n_s = (len(revs[0].z), len(revs[0].cheb)) if revs else (2, 2)
             rev = (np.array([o.z for o in revs]).reshape(-1, n_t),
                    np.array([o.rho for o in revs]).reshape(-1, n_t),
@@ -1716,10 +1731,7 @@ class Synthesizer:
                 hull = (np.array([o._shape_row for o in hulls]), h0.u, h0.v,
                         np.array([o.s for o in hulls]), np.array([o.N for o in hulls]),
                         np.array([o._grid for o in hulls]),
-                        np.array([o._tables[0] for o in hulls]),
-                        np.array([o._tables[1] for o in hulls]),
-                        np.array([o._tables[2] for o in hulls]),
-                        np.array([o._tables[3] for o in hulls], np.float64))
+                        *(np.array([t[i] for t in hull_tables], np.float64) for i in range(4)))
             else:
                 n_u, n_v = self._hull_grid
                 hull = (np.empty((0, 8)), np.zeros(n_u), np.zeros(n_v), np.empty((0, n_u, n_v)),
@@ -1738,8 +1750,7 @@ class Synthesizer:
             rows, group = [], []
             for i in range(K):
                 for k in range(N_PARTS):
-                    s = self._surface(i, k)
-                    rows.append([s.L, s.rx, s.ry, s.t1, s.t2, *s.half, s.a, s.b, s.c, s.m])
+                    rows.append(self._surface(i, k).row)
                     group.append(i * N_UNITS + int(UNIT_INDEX_OF_PART[k]))
             self._kernel_cache[key] = (np.array(rows, np.float64), np.array(group, np.int64))
         return self._kernel_cache[key]
@@ -1750,17 +1761,12 @@ class Synthesizer:
         global indices), as :meth:`_whole_inputs` computes them, each
         polygon padded by repeating its last vertex; the outlines of the
         last ``_STILL_OUTLINES`` (part, placement) pairs kept (a search's
-        successive parents share most parts' placements), and the last
-        ``_STILL_SETS`` sets of them assembled."""
+        successive parents share most parts' placements)."""
         n_cam = len(self._cams)
         if not len(parts):
             return np.empty((n_cam, 0, 1, 2)), np.empty((n_cam, 0, 12))
         cache = self._kernel_cache.setdefault("still", {})
-        sets = self._kernel_cache.setdefault("still sets", {})
-        keys = tuple((int(g), R[j].tobytes(), c[j].tobytes()) for j, g in enumerate(parts))
-        hit = sets.get(keys)
-        if hit is not None:
-            return hit
+        keys = [(int(g), R[j].tobytes(), c[j].tobytes()) for j, g in enumerate(parts)]
         got = [cache.get(key) for key in keys]
         todo = [j for j, one in enumerate(got) if one is None]
         if todo:
@@ -1778,11 +1784,7 @@ class Synthesizer:
         for j, (poly, _) in enumerate(got):
             polys[:, j, :poly.shape[1]] = poly
             polys[:, j, poly.shape[1]:] = poly[:, -1:]
-        out = (polys, np.stack([place for _, place in got], axis=1))
-        if len(sets) >= _STILL_SETS:
-            sets.pop(next(iter(sets)))
-        sets[keys] = out
-        return out
+        return polys, np.stack([place for _, place in got], axis=1)
 
     def _whole_inputs(self, R, c, parts):
         """Polygons and placements of part instances, as a list of jobs
@@ -1834,12 +1836,8 @@ class Synthesizer:
         1-pixel border), its rasterized parts, and the per-pixel depth of its
         nearest surface (``depth``, (H W,) float64, NaN until computed)."""
         # The moved parts are not drawn: their parameters do not matter.
-        masked = base.copy()
-        if len(moved) == N_PARTS:
-            masked[person] = 0.0
-        else:
-            masked[person, _UNIT_POSE_INDEX[UNIT_NAMES[int(UNIT_INDEX_OF_PART[moved[0]])]]] = 0.0
-        key = (masked.tobytes(), person, moved)
+        unit = 0 if len(moved) == N_PARTS else int(UNIT_INDEX_OF_PART[moved[0]])
+        key = (_without_unit(base, person, unit).tobytes(), person, moved)
         hit = self._base_cache.get(key)
         if hit is not None:
             return hit
