@@ -1,6 +1,7 @@
 """``make bench``: milliseconds per head-EKF step (predict + update, eq.
 5.1-5.4, Joseph form) for N = 10, 30, 100 features, plain EKF and the
-iterated EKF with 3 updates (the ``hiatrack head-ekf`` default), and for
+iterated EKF with 3 updates (the ``hiatrack head-ekf`` default), the latter
+with the ray-offset extension (``--ray-offsets``: 7 + 3N states), and for
 comparison one batch bundle adjustment of the same 30 frames
 (``scipy.optimize.least_squares``), issue 9.
 
@@ -45,21 +46,25 @@ def main(argv=None) -> int:
 
     print(f"head EKF, {args.frames} frames, best of {args.repeat}")
     print(f"{'N':>4} {'state':>5} {'EKF ms/step':>11} {'IEKF-3 ms/step':>14} "
-          f"{'BA s (30 frames)':>16} {'BA / EKF run':>12}")
+          f"{'+ray offsets':>12} {'BA s (30 frames)':>16} {'BA / EKF run':>12}")
+    # warm-up (imports, first calls into LAPACK) outside the timings
+    uv, depth, *_ = scene(10, args.frames, np.random.default_rng(0))
+    run_filter(uv, np.arange(args.frames), EkfConfig(focal_px=1700.0, fixed_feature=0,
+                                                     fixed_depth_mm=float(depth[0])))
     for n in (10, 30, 100):
         rng = np.random.default_rng(n)
         uv, depth, R, t, pts = scene(n, args.frames, rng)
         times = {}
-        for it in (1, 3):
+        for it, offsets in ((1, False), (3, False), (3, True)):
             cfg = EkfConfig(focal_px=1700.0, fixed_feature=0, fixed_depth_mm=float(depth[0]),
                             init_depth_mm=1250.0, centre_depth_mm=1300.0, sigma_px=0.6,
-                            iterations=it)
+                            iterations=it, ray_offsets=offsets)
             best = np.inf
             for _ in range(args.repeat):
                 t0 = time.perf_counter()
                 run_filter(uv, np.arange(args.frames), cfg)
                 best = min(best, time.perf_counter() - t0)
-            times[it] = best
+            times[it, offsets] = best
         cam0 = pts + t
         t0 = time.perf_counter()
         R_rel = R @ R[0].T
@@ -68,8 +73,8 @@ def main(argv=None) -> int:
                       cam0 + rng.normal(0, 3, cam0.shape))
         ba = time.perf_counter() - t0
         per = {k: 1e3 * v / (args.frames - 1) for k, v in times.items()}
-        print(f"{n:4d} {7 + n:5d} {per[1]:11.3f} {per[3]:14.3f} {ba:16.2f} "
-              f"{ba / times[1]:11.0f}x")
+        print(f"{n:4d} {7 + n:5d} {per[1, False]:11.3f} {per[3, False]:14.3f} "
+              f"{per[3, True]:12.3f} {ba:16.2f} {ba / times[1, False]:11.0f}x")
     return 0
 
 

@@ -162,6 +162,10 @@ def head_ekf():
               help="Relative process noise of β per frame (with --estimate-focal).")
 @click.option("--alpha-std", "alpha_std_mm", type=_POSITIVE, default=100.0, show_default=True,
               metavar="MM", help="Initial std of the unfixed depths.")
+@click.option("--ray-offsets", is_flag=True,
+              help="Extension: also estimate each feature's first image position (2 more "
+                   "states per feature, prior std --sigma-px) instead of taking it as exact "
+                   "(eq. 5.2). Written to /ray_offset. What it gains: docs/head_ekf.md.")
 @click.option("--iterations", type=click.IntRange(min=1), default=3, show_default=True,
               help="Update iterations (1: plain EKF; more: iterated EKF).")
 @click.option("--nis-limit", type=_POSITIVE, default=100.0, show_default=True,
@@ -182,8 +186,8 @@ def filter_(ctx, tracks, calibration, camera_name, focal_px, size, fixed_feature
             estimate_focal, focal_std_rel, sigma_px, motion_model, sigma_translation_mm,
             sigma_rotation_deg, sigma_velocity_mm, sigma_angular_velocity_deg,
             velocity_std_mm, angular_velocity_std_deg, sigma_alpha_mm, sigma_beta_rel,
-            alpha_std_mm, iterations, nis_limit, diverge_frames, nis_window, nis_window_limit,
-            min_features):
+            alpha_std_mm, ray_offsets, iterations, nis_limit, diverge_frames, nis_window,
+            nis_window_limit, min_features):
     """Run the head EKF on TRACKS (tracks.csv)."""
     from hiatrack.actions.head_ekf import HeadEkfOptions, image_geometry, run_head_ekf
 
@@ -199,7 +203,8 @@ def filter_(ctx, tracks, calibration, camera_name, focal_px, size, fixed_feature
                     angular_velocity_std_deg=angular_velocity_std_deg,
                     sigma_alpha_mm=sigma_alpha_mm,
                     sigma_beta_rel=sigma_beta_rel, alpha_std_mm=alpha_std_mm,
-                    iterations=iterations, nis_limit=nis_limit, diverge_frames=diverge_frames,
+                    ray_offsets=ray_offsets, iterations=iterations, nis_limit=nis_limit,
+                    diverge_frames=diverge_frames,
                     nis_window=nis_window, nis_window_limit=nis_window_limit,
                     min_features=min_features)
     options = HeadEkfOptions(frames=frames, plot_dir=plot_dir, progress=ctx.obj["progress"],

@@ -18,7 +18,11 @@ Two motion models, each with its settings of ``hiatrack head-ekf``:
   ``--sigma-rotation 0.5 --sigma-translation 0.5``, velocity noise 0.1 deg
   and 0.2 mm per frame, initial velocity std 0.3 deg and 1 mm per frame).
 
-Both: ``--sigma-px 2 --iterations 3``, rigid structure. Prints per noise
+and each of them again with the ray-offset extension (``identity-rays``,
+``velocity-rays``: ``--ray-offsets``, each feature's first image position
+estimated too instead of taken as exact).
+
+All: ``--sigma-px 2 --iterations 3``, rigid structure. Prints per noise
 level Δn, model and seed (every seed, none left out):
 
 * the convergence frame: frames after the start from which on every
@@ -39,17 +43,20 @@ level Δn, model and seed (every seed, none left out):
 * the status message (a divergence or a wrong-solution lock is a status).
 
 Then the acceptance lines of issue 9 for each model; the exit status is
-that of the default model (``identity``), the other's lines are printed as
+that of the default model (``identity``), the others' lines are printed as
 "(extra)". Then reference lines for Δn = 3 (what the tracks can tell at
 all): the worst-frame rotation error of the bundle adjustment, of
 ``cv2.solvePnP`` given the true structure, and of the same filter started
 from the true structure (the features seen in the first frame at their true
-depths, std 2 mm, the others left out); and eq. 5.2's floor
+depths, std 2 mm, the others left out), and of that filter given the exact
+first-frame image positions too (what eq. 5.2's noisy rays cost); and eq.
+5.2's floor
 for the structure. Noise-free tracks are the same for every seed: Δn = 0
 runs seed 0 only.
 
 Usage: python experiments/head_ekf_accuracy.py [--seeds N] [--noise 0,3]
-           [--focal F] [--models identity,velocity] [--no-attach]
+           [--focal F] [--models identity,velocity,identity-rays,velocity-rays]
+           [--no-attach]
 """
 
 from __future__ import annotations
@@ -72,6 +79,9 @@ MODELS = {
                      sigma_velocity_mm=0.2, angular_velocity_std_deg=0.3,
                      velocity_std_mm=1.0, iterations=3),
 }
+# the same with the ray-offset extension (``--ray-offsets``)
+MODELS.update({f"{name}-rays": dict(settings, ray_offsets=True)
+               for name, settings in list(MODELS.items())})
 #: The model whose acceptance lines set the exit status (the CLI default).
 DEFAULT_MODEL = "identity"
 FIXED = "l_eye_outer"
@@ -160,8 +170,12 @@ def evaluate(seq, start, settings, attach=True):
     first = np.all(np.isfinite(uv[0]), axis=1)
     known = dataclasses.replace(cfg, alpha_std_mm=TRUE_DEPTH_STD_MM, feature_depths_mm=tuple(
         (i, float(depth_true[i])) for i in np.flatnonzero(first) if i != fixed))
-    res_known = run_filter(np.where(first[None, :, None], uv, np.nan) - pp,
-                           np.arange(start, seq.n_frames), known)
+    uv_first = np.where(first[None, :, None], uv, np.nan)
+    res_known = run_filter(uv_first - pp, np.arange(start, seq.n_frames), known)
+    # ... and also given the exact first-frame image positions (eq. 5.2's
+    # rays without the first frame's noise)
+    uv_first[0] = np.where(first[:, None], seq.uv_true[start], np.nan)
+    res_exact = run_filter(uv_first - pp, np.arange(start, seq.n_frames), known)
     n_seen = np.sum(np.all(np.isfinite(uv), axis=2), axis=0)
     judged = (res.anchor_frame == 0) & (n_seen >= 5)
     ok = np.isfinite(res.beta)
@@ -179,8 +193,9 @@ def evaluate(seq, start, settings, attach=True):
     R_est = res.rotation_matrices()
     rot = rotation_angle_deg(R_true, R_est)
     rot = np.where(ok, rot, 180.0)  # a diverged frame counts as lost
-    rot_known = np.where(np.isfinite(res_known.beta),
-                         rotation_angle_deg(R_true, res_known.rotation_matrices()), 180.0)
+    rot_known, rot_exact = (
+        np.where(np.isfinite(r.beta), rotation_angle_deg(R_true, r.rotation_matrices()), 180.0)
+        for r in (res_known, res_exact))
     c0 = seq.translation[start]
     c_est = np.einsum("tij,j->ti", R_est, c0 - res.centre_camera) + res.translation
     c_true = seq.translation[start:]
@@ -190,7 +205,8 @@ def evaluate(seq, start, settings, attach=True):
     P_ekf = res.points_head + res.centre_camera
     out = dict(conv=conv, alpha_rel=alpha_rel, resid=resid, rot_max=float(rot.max()),
                rot_rms=float(np.sqrt(np.mean(rot ** 2))), trans_max=float(trans.max()),
-               known_rot_max=float(rot_known.max()), status=res.message,
+               known_rot_max=float(rot_known.max()), exact_rot_max=float(rot_exact.max()),
+               status=res.message,
                diverged=res.diverged)
     if res.diverged:
         out.update(ekf3d=np.nan, ba3d=np.nan, ekfz=np.nan, baz=np.nan, floor3d=np.nan,
@@ -228,7 +244,7 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", type=int, default=4, help="noise seeds 0..N-1 (all printed)")
     ap.add_argument("--noise", default="0,3", help="Δn values, pixels")
     ap.add_argument("--focal", type=float, default=1700.0, help="focal length, pixels")
-    ap.add_argument("--models", default="identity,velocity",
+    ap.add_argument("--models", default=",".join(MODELS),
                     help=f"motion models ({', '.join(MODELS)})")
     ap.add_argument("--no-attach", action="store_true", help="skip the attachment points")
     args = ap.parse_args(argv)
@@ -243,7 +259,7 @@ def main(argv=None) -> int:
     print(f"synthetic head, {spec0.size[0]}x{spec0.size[1]}, f {spec0.focal_px:g} px, "
           f"{spec0.frames} frames, yaw {spec0.yaw_start_deg:g}..{spec0.yaw_end_deg:g} deg, "
           f"start at the frontal frame, fixed feature {FIXED}, seeds 0..{args.seeds - 1}")
-    print(f"{'Δn':>3} {'model':>8} {'seed':>4} {'conv':>4} {'α err%':>6} {'resid%':>6} "
+    print(f"{'Δn':>3} {'model':>13} {'seed':>4} {'conv':>4} {'α err%':>6} {'resid%':>6} "
           f"{'rot max':>7} {'rot rms':>7} {'t max%':>6} {'EKF 3D':>6} {'BA 3D':>6} "
           f"{'ratio':>5} {'EKF z':>6} {'BA z':>6} {'ratio':>5} {'att med':>7} {'att p90':>7}"
           f" {'BA rot':>6} {'PnP rot':>7} {'floor':>5}  status")
@@ -258,7 +274,7 @@ def main(argv=None) -> int:
             for seed, seq in enumerate(seqs):
                 r = evaluate(seq, seq.frontal_frame, MODELS[model], not args.no_attach)
                 rows[dn, model].append(r)
-                print(f"{dn:3g} {model:>8} {seed:4d} {r['conv']:4d} "
+                print(f"{dn:3g} {model:>13} {seed:4d} {r['conv']:4d} "
                       f"{100 * r['alpha_rel']:6.2f} {100 * r['resid']:6.3f} "
                       f"{r['rot_max']:7.2f} {r['rot_rms']:7.2f} {100 * r['trans_max']:6.2f} "
                       f"{r['ekf3d']:6.2f} {r['ba3d']:6.2f} {_ratio(r['ekf3d'], r['ba3d'])} "
@@ -300,14 +316,16 @@ def main(argv=None) -> int:
             verdict("Δn=3 the same in depth only, worst seed",
                     float(np.max([r["ekfz"] / r["baz"] for r in r3])), 1.5, ".2f", "x",
                     judged=False)
-        if r3 and model == models[0]:
+        if r3 and model in ("identity", "velocity"):
             print("  (reference) Δn=3 worst-frame rotation error of the bundle adjustment: "
                   f"{np.nanmax([r['ba_rot_max'] for r in r3]):.2f} deg; of cv2.solvePnP "
                   "given the true structure: "
                   f"{np.nanmax([r['pnp_rot_max'] for r in r3]):.2f} deg (worst seed)")
             print("  (reference) Δn=3 worst-frame rotation error of the EKF started from the "
                   f"true structure (depth std {TRUE_DEPTH_STD_MM:g} mm), per seed: "
-                  + " ".join(f"{r['known_rot_max']:.2f}" for r in r3) + " deg")
+                  + " ".join(f"{r['known_rot_max']:.2f}" for r in r3) + " deg; the same "
+                  "given the exact first-frame image positions too: "
+                  + " ".join(f"{r['exact_rot_max']:.2f}" for r in r3) + " deg")
             print("  (reference) Δn=3 eq. 5.2's floor, points on their noisy first-frame "
                   "rays at the true depths, 3-D RMS / bundle adjustment's: "
                   f"{np.nanmax([r['floor3d'] / r['ba3d'] for r in r3]):.2f}x (worst seed)")

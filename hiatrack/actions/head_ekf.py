@@ -177,7 +177,10 @@ def run_head_ekf(tracks_path: str | Path, output: str | Path, geometry: ImageGeo
               disable=None if options.progress else True) as bar:
         result = run_filter(uv, tracks.frames, config, progress=bar.update)
     residual_px = np.linalg.norm(geometry.residual_to_px(result.residual_uv), axis=-1)
-    result = dataclasses.replace(result, residual_uv=geometry.residual_to_px(result.residual_uv))
+    result = dataclasses.replace(
+        result, residual_uv=geometry.residual_to_px(result.residual_uv),
+        ray_offset=None if result.ray_offset is None
+        else geometry.residual_to_px(result.ray_offset))
     config_json = json.dumps({**dataclasses.asdict(config),
                               "feature_ids": list(tracks.feature_ids),
                               "fixed_feature_label": str(fixed_feature)}, sort_keys=True)

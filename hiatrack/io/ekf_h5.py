@@ -19,9 +19,12 @@
 | ``/anchor_frame`` | (N,) int64 | extension: frame where each feature was first seen (-1: never) |
 | ``/velocity`` | (T, 6) float64 | extension, ``--motion velocity`` only: see below |
 | ``/velocity_std`` | (T, 6) float64 | extension, the same: their standard deviations |
+| ``/ray_offset`` | (T, N, 2) float64, px | extension, ``--ray-offsets`` only: see below |
 
 ``/velocity`` holds the velocity of the rotation centre (mm/frame) and the
 angular velocity ``Ω`` (rad/frame) of the constant-velocity model.
+``/ray_offset`` holds the estimated correction ``(δu, δv)`` of each
+feature's first image position (ideal pixels; NaN before it is seen).
 
 The head frame has the camera's axes at the first frame and its origin at
 the rotation centre (root attribute ``centre_camera``, mm, in the first
@@ -69,6 +72,7 @@ class EkfFile:
     attrs: dict
     velocity: np.ndarray | None = None
     velocity_std: np.ndarray | None = None
+    ray_offset: np.ndarray | None = None
 
     def pose(self, frame: int):
         """``(R, t)`` head -> camera at a frame number."""
@@ -114,7 +118,7 @@ def write_ekf(path: str | Path, result, feature_ids, *, focal_px: float, princip
         "translation_state": result.translation_state, "points_head": result.points_head,
         "anchor_frame": np.asarray(result.anchor_frame, np.int64),
     }
-    for name in ("velocity", "velocity_std"):
+    for name in ("velocity", "velocity_std", "ray_offset"):
         value = getattr(result, name, None)
         if value is not None and np.any(np.isfinite(value)):
             data[name] = np.asarray(value, np.float64)
@@ -163,7 +167,7 @@ def read_ekf(path: str | Path) -> EkfFile:
         if missing:
             raise HiatrackError(f"{path}: missing dataset(s) {', '.join(missing)}")
         arrays = {k: h5[k][()] for k in _ARRAYS}
-        for k in ("velocity", "velocity_std"):
+        for k in ("velocity", "velocity_std", "ray_offset"):
             if k in h5:
                 arrays[k] = h5[k][()]
         ids = tuple(k.decode() if isinstance(k, bytes) else str(k)

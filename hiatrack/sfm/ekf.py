@@ -101,6 +101,10 @@ class EkfConfig:
         Process noise of β per frame, relative.
     alpha_std_mm : float
         Initial std of the unfixed α.
+    ray_offsets : bool
+        Extension: also estimate each feature's anchor image position (2
+        more states per feature, after the velocities, prior std
+        ``sigma_px``; see :mod:`hiatrack.sfm.model`). Off: eq. 5.2 exactly.
     iterations : int
         1: the plain EKF; more: the iterated EKF (relinearize the update).
     nis_limit : float
@@ -138,6 +142,7 @@ class EkfConfig:
     velocity_std_mm: float = 5.0
     angular_velocity_std_deg: float = 3.0
     alpha_std_mm: float = 100.0
+    ray_offsets: bool = False
     iterations: int = 1
     nis_limit: float = 100.0
     diverge_frames: int = 3
@@ -187,11 +192,12 @@ class EkfState:
 
     Attributes
     ----------
-    x : (7 + N [+ 6],) float64
+    x : (7 + N [+ 6] [+ 2N],) float64
         Eq. 5.4: ``(t_X, t_Y, t_Z β, ω_X, ω_Y, ω_Z, β, α_1 .. α_N)``; mm,
         unitless, radians, 1/mm, mm; with the ``"velocity"`` motion model
         followed by ``(V_X, V_Y, V_Zβ, Ω_X, Ω_Y, Ω_Z)`` (per frame: mm,
-        mm, unitless, radians).
+        mm, unitless, radians); with ``ray_offsets`` followed by
+        ``(δu_1, δv_1, .., δu_N, δv_N)`` (pixels).
     P : (len(x), len(x)) float64
         Its covariance.
     q : (4,) float64
@@ -245,8 +251,8 @@ def process_noise(x: np.ndarray, config: EkfConfig, fixed: np.ndarray) -> np.nda
 
     Parameters
     ----------
-    x : (7 + N [+ 6],) float64
-        State (with the velocities of the ``"velocity"`` model last).
+    x : (7 + N [+ 6] [+ 2N],) float64
+        State (:class:`EkfState`); the ray offsets get no process noise.
     config : EkfConfig
     fixed : (N,) bool
         Features whose α gets no process noise (the scale feature).
@@ -264,7 +270,7 @@ def process_noise(x: np.ndarray, config: EkfConfig, fixed: np.ndarray) -> np.nda
     d[W_X:W_Z + 1] = np.radians(config.sigma_rotation_deg) ** 2
     d[BETA] = (config.sigma_beta_rel * beta) ** 2 if config.estimate_focal else 0.0
     d[N_MOTION:N_MOTION + n] = np.where(fixed, 0.0, config.sigma_alpha_mm ** 2)
-    if len(x) > N_MOTION + n:
+    if config.n_velocity:
         v0 = N_MOTION + n
         sv = config.sigma_velocity_mm
         d[v0:v0 + 3] = (sv ** 2, sv ** 2, (sv * beta) ** 2)
@@ -272,15 +278,18 @@ def process_noise(x: np.ndarray, config: EkfConfig, fixed: np.ndarray) -> np.nda
     return np.diag(d)
 
 
-def transition(n_state: int, n_features: int) -> np.ndarray:
+def transition(n_state: int, n_features: int, n_velocity: int | None = None) -> np.ndarray:
     """State transition ``F`` of the dynamics: the identity, plus
     ``t += V`` and ``ω += Ω`` when the state carries the six velocities
-    after the α (``n_state = 7 + N + 6``).
+    after the α.
 
     Parameters
     ----------
     n_state : int
     n_features : int
+    n_velocity : int, optional
+        0 or 6; by default 6 if ``n_state > 7 + N`` (a state without ray
+        offsets).
 
     Returns
     -------
@@ -288,7 +297,7 @@ def transition(n_state: int, n_features: int) -> np.ndarray:
     """
     F = np.eye(n_state)
     v0 = N_MOTION + n_features
-    if n_state > v0:
+    if (n_state > v0 if n_velocity is None else n_velocity):
         for k, row in enumerate((T_X, T_Y, T_ZB, W_X, W_X + 1, W_X + 2)):
             F[row, v0 + k] = 1.0
     return F
@@ -388,7 +397,8 @@ def fold(state: EkfState) -> EkfState:
 
 
 def anchor(state: EkfState, model: MeasurementModel, features: np.ndarray, uv: np.ndarray,
-           depths_mm: np.ndarray, alpha_std_mm: float) -> tuple[EkfState, MeasurementModel]:
+           depths_mm: np.ndarray, alpha_std_mm: float,
+           offset_var: float = 0.0) -> tuple[EkfState, MeasurementModel]:
     """Start features first seen now: their eq. 5.2 rays are those of
     ``uv`` in the current camera frame, posed with the current estimate.
 
@@ -403,6 +413,9 @@ def anchor(state: EkfState, model: MeasurementModel, features: np.ndarray, uv: n
         Initial depths from the camera centre.
     alpha_std_mm : float
         Their initial std (no correlation with the rest of the state).
+    offset_var : float
+        Initial variance of their ray offsets (px², zero mean), when the
+        state carries them.
 
     Returns
     -------
@@ -415,6 +428,13 @@ def anchor(state: EkfState, model: MeasurementModel, features: np.ndarray, uv: n
     P[j, :] = 0.0
     P[:, j] = 0.0
     P[j, j] = float(alpha_std_mm) ** 2
+    if model.offset_start >= 0:
+        o = np.concatenate([model.offset_start + 2 * features,
+                            model.offset_start + 2 * features + 1])
+        x[o] = 0.0
+        P[o, :] = 0.0
+        P[:, o] = 0.0
+        P[o, o] = offset_var
     uv0 = model.uv0.copy()
     uv0[features] = uv
     aR = np.array(model.anchor_R)
@@ -459,10 +479,11 @@ def initial_state(uv_first: np.ndarray, seen: np.ndarray, config: EkfConfig):
     mean_uv = uv0[seen].mean(axis=0)
     centre = np.array([mean_uv[0] * centre_depth * beta, mean_uv[1] * centre_depth * beta,
                        centre_depth - 1.0 / beta])
-    x = np.zeros(N_MOTION + n + nv)
+    no = 2 * n if config.ray_offsets else 0
+    x = np.zeros(N_MOTION + n + nv + no)
     x[BETA] = beta
     x[N_MOTION:N_MOTION + n] = depth - 1.0 / beta
-    p = np.zeros(N_MOTION + n + nv)
+    p = np.zeros(N_MOTION + n + nv + no)
     p[BETA] = (config.focal_std_rel * beta) ** 2 if config.estimate_focal else 0.0
     fixed = np.zeros(n, bool)
     fixed[config.fixed_feature] = True
@@ -472,8 +493,12 @@ def initial_state(uv_first: np.ndarray, seen: np.ndarray, config: EkfConfig):
         vs = config.velocity_std_mm
         p[v0:v0 + 3] = (vs ** 2, vs ** 2, (vs * beta) ** 2)
         p[v0 + 3:v0 + 6] = np.radians(config.angular_velocity_std_deg) ** 2
+    if no:
+        p[N_MOTION + n + nv:] = np.repeat(np.where(seen, config.sigma_px ** 2, 0.0), 2)
     state = EkfState(x, np.diag(p), np.array([1.0, 0.0, 0.0, 0.0]))
     model = MeasurementModel.first_frame(uv0, centre)
+    if no:
+        model = dataclasses.replace(model, offset_start=N_MOTION + n + nv)
     return state, model, fixed
 
 
@@ -506,7 +531,8 @@ class HeadEkf:
 
     def predict(self) -> None:
         Q = process_noise(self.state.x, self.config, self.fixed)
-        F = transition(len(self.state.x), len(self.fixed)) if self.config.n_velocity else None
+        F = transition(len(self.state.x), len(self.fixed), self.config.n_velocity) \
+            if self.config.n_velocity else None
         self.state = predict(self.state, Q, F)
 
     def update(self, z_uv, features) -> UpdateInfo:
@@ -516,7 +542,7 @@ class HeadEkf:
 
     def anchor(self, features, uv, depths_mm) -> None:
         self.state, self.model = anchor(self.state, self.model, features, uv, depths_mm,
-                                        self.config.alpha_std_mm)
+                                        self.config.alpha_std_mm, self.config.sigma_px ** 2)
 
     def step(self, z_uv, features) -> UpdateInfo:
         """Predict, then update with the measured ``features``."""
@@ -573,6 +599,9 @@ class EkfResult:
         with the identity model.
     velocity_std : (T, 6) float64
         Their standard deviations.
+    ray_offset : (T, N, 2) float64, px, or None
+        ``ray_offsets`` only: the estimated ``(δu, δv)`` of each feature's
+        anchor image position (NaN before it is anchored).
     """
 
     frames: np.ndarray
@@ -592,6 +621,7 @@ class EkfResult:
     message: str
     velocity: np.ndarray | None = None
     velocity_std: np.ndarray | None = None
+    ray_offset: np.ndarray | None = None
 
     @property
     def residual_px(self) -> np.ndarray:
@@ -636,7 +666,7 @@ def run_filter(uv: np.ndarray, frames: np.ndarray, config: EkfConfig,
         ("translation", (T, 3)), ("rotation", (T, 4)), ("beta", (T,)), ("alpha", (T, n)),
         ("residual", (T, n, 2)), ("std", (T, n_state)), ("nis", (T,)),
         ("tstate", (T, 3)), ("depth", (T, n)), ("velocity", (T, 6)),
-        ("velocity_std", (T, 6)))}
+        ("velocity_std", (T, 6)), ("ray_offset", (T, n, 2)))}
     status = np.full(T, STATUS_DIVERGED, np.int8)
     anchored = seen[0].copy()
     anchor_frame = np.where(anchored, 0, -1).astype(np.int64)
@@ -660,8 +690,12 @@ def run_filter(uv: np.ndarray, frames: np.ndarray, config: EkfConfig,
         out["std"][k] = std[:n_state]
         if nv:
             scale = np.array([1.0, 1.0, 1.0 / beta, 1.0, 1.0, 1.0])
-            out["velocity"][k] = s.x[n_state:] * scale
-            out["velocity_std"][k] = std[n_state:] * scale
+            out["velocity"][k] = s.x[n_state:n_state + nv] * scale
+            out["velocity_std"][k] = std[n_state:n_state + nv] * scale
+        if config.ray_offsets:
+            o = n_state + nv
+            out["ray_offset"][k] = np.where(anchored[:, None],
+                                            s.x[o:o + 2 * n].reshape(n, 2), np.nan)
         status[k] = code
 
     record(0, STATUS_START)
@@ -717,4 +751,5 @@ def run_filter(uv: np.ndarray, frames: np.ndarray, config: EkfConfig,
         translation_state=out["tstate"], points_head=pts, depth=out["depth"],
         centre_camera=centre + np.array([0.0, 0.0, 1.0 / filt.state.x[BETA]]),
         anchor_frame=anchor_frame, message=message, velocity=out["velocity"],
-        velocity_std=out["velocity_std"])
+        velocity_std=out["velocity_std"],
+        ray_offset=out["ray_offset"] if config.ray_offsets else None)

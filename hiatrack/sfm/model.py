@@ -28,11 +28,20 @@ Coordinates (see ``docs/head_ekf.md``)
   dynamics it keeps ``t`` constant while the head only turns, instead of
   sweeping it by the head's distance from the reference plane times the
   turn, which the random-walk model would have to chase.
+* **Extension, ray offsets** (``EkfConfig.ray_offsets``): eq. 5.2 takes
+  ``(u_i, v_i)`` as exact, so the first image position's noise stays in
+  the structure for good. With ray offsets the state also carries
+  ``(δu_i, δv_i)`` per feature (pixels, prior ``N(0, σ_px²)``: what the
+  anchor frame's measurement says) and the ray is that of
+  ``(u_i + δu_i, v_i + δv_i)``; later frames refine it. Without them the
+  model is eq. 5.2 exactly.
 * A feature first seen in a later frame ``a`` (with the filter's pose
   estimate ``(R_a, t_a)`` then) is ``X_i = R_a^T (P_i - c - t_a) + c`` in
   the object frame (the anchor pose is taken as exact).
 
-State (eq. 5.4): ``x = (t_X, t_Y, t_Z β, ω_X, ω_Y, ω_Z, β, α_1 .. α_N)``.
+State (eq. 5.4): ``x = (t_X, t_Y, t_Z β, ω_X, ω_Y, ω_Z, β, α_1 .. α_N)``,
+then the six velocities of the constant-velocity model (``ekf.py``), then
+the ray offsets ``(δu_1, δv_1, .., δu_N, δv_N)`` when they are on.
 """
 
 from __future__ import annotations
@@ -99,12 +108,15 @@ class MeasurementModel:
         for features seen in the first frame).
     anchor_t : (N, 3) float64, mm
         ``(t_X, t_Y, t_Z)`` at the anchor frame (zero in the first frame).
+    offset_start : int
+        State index of ``δu_1`` when the state carries ray offsets, else -1.
     """
 
     uv0: np.ndarray
     centre: np.ndarray
     anchor_R: np.ndarray
     anchor_t: np.ndarray
+    offset_start: int = -1
 
     @classmethod
     def first_frame(cls, uv0: np.ndarray, centre) -> MeasurementModel:
@@ -121,10 +133,14 @@ class MeasurementModel:
 
 def _points_object(x: np.ndarray, model: MeasurementModel, idx: np.ndarray):
     """Object-frame points (eq. 5.2 through the anchors) and their
-    derivatives with respect to α_i and β. Shapes (M, 3) each."""
+    derivatives with respect to α_i and β, shapes (M, 3) each, and with
+    respect to the ray offsets ``(δu_i, δv_i)``, shape (M, 3, 2)."""
     beta = x[BETA]
     alpha = x[N_MOTION + idx]
     uv0 = model.uv0[idx]
+    if model.offset_start >= 0:
+        o = model.offset_start + 2 * idx
+        uv0 = uv0 + np.column_stack([x[o], x[o + 1]])
     scale = 1.0 + alpha * beta
     P = np.column_stack([uv0[:, 0] * scale, uv0[:, 1] * scale, alpha])
     dP_dalpha = np.column_stack([uv0[:, 0] * beta, uv0[:, 1] * beta, np.ones(len(idx))])
@@ -134,7 +150,9 @@ def _points_object(x: np.ndarray, model: MeasurementModel, idx: np.ndarray):
     X = np.einsum("nij,nj->ni", RaT, P - model.centre - model.anchor_t[idx]) + model.centre
     dX_dalpha = np.einsum("nij,nj->ni", RaT, dP_dalpha)
     dX_dbeta = np.einsum("nij,nj->ni", RaT, dP_dbeta)
-    return X, dX_dalpha, dX_dbeta
+    # ∂P/∂δu = (1 + αβ, 0, 0), ∂P/∂δv = (0, 1 + αβ, 0), through the anchor
+    dX_doff = RaT[:, :, :2] * scale[:, None, None]
+    return X, dX_dalpha, dX_dbeta, dX_doff
 
 
 def measure(x: np.ndarray, q_R: np.ndarray, model: MeasurementModel,
@@ -172,7 +190,7 @@ def measure_and_jacobian(x: np.ndarray, q_R: np.ndarray, model: MeasurementModel
     -------
     uv : (M, 2) float64
         As :func:`measure` (``NaN`` behind the camera).
-    H : (2M, 7 + N) float64 or None
+    H : (2M, len(x)) float64 or None
         Rows ``2m`` and ``2m + 1`` are ``∂u_m/∂x`` and ``∂v_m/∂x``.
     denominator : (M,) float64
         ``1 + Z_C β`` (the depth over the focal length; <= 0 behind the
@@ -184,7 +202,7 @@ def measure_and_jacobian(x: np.ndarray, q_R: np.ndarray, model: MeasurementModel
     beta, tau = x[BETA], x[T_ZB]
     E, dE = _euler_factors(x[W_X:W_Z + 1])
     R = E @ q_R
-    X, dX_dalpha, dX_dbeta = _points_object(x, model, idx)
+    X, dX_dalpha, dX_dbeta, dX_doff = _points_object(x, model, idx)
     W = (X - model.centre) @ q_R.T                     # R_q (X - c)
     Y = W @ E.T + model.centre                         # E R_q (X - c) + c
     D = 1.0 + Y[:, 2] * beta + tau
@@ -223,6 +241,11 @@ def measure_and_jacobian(x: np.ndarray, q_R: np.ndarray, model: MeasurementModel
     du, dv = chain(dX_dalpha @ R.T)
     H[rows_u, N_MOTION + idx] = du
     H[rows_v, N_MOTION + idx] = dv
+    if model.offset_start >= 0:
+        for k in range(2):
+            du, dv = chain(dX_doff[:, :, k] @ R.T)
+            H[rows_u, model.offset_start + 2 * idx + k] = du
+            H[rows_v, model.offset_start + 2 * idx + k] = dv
     return uv, H, D
 
 

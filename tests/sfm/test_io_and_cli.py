@@ -156,3 +156,20 @@ def test_head_ekf_velocity_model_writes_velocities(synthetic, tmp_path):
 
     cfg = json.loads(ekf.attrs["config"])
     assert cfg["motion_model"] == "velocity" and cfg["sigma_rotation_deg"] == 0.5
+
+
+def test_head_ekf_ray_offsets_written(synthetic, tmp_path):
+    out = tmp_path / "ekf_r.h5"
+    assert main(["-q", "head-ekf", str(synthetic / "tracks.csv"), "--focal", "1700", "--size",
+                 "760", "484", "--fix-feature", "0", "--depth", "1240", "--ray-offsets",
+                 "-o", str(out)]) == 0
+    ekf = read_ekf(out)
+    assert ekf.ray_offset.shape == (21, 24, 2) and ekf.velocity is None
+    seen = ekf.anchor_frame >= 0
+    assert np.all(np.isfinite(ekf.ray_offset[-1][seen]))
+    assert np.all(np.isnan(ekf.ray_offset[0][ekf.anchor_frame != 0]))
+    assert ekf.state_std.shape == (21, 31)
+    plain = tmp_path / "ekf.h5"
+    assert main(["-q", "head-ekf", str(synthetic / "tracks.csv"), "--focal", "1700", "--size",
+                 "760", "484", "--fix-feature", "0", "--depth", "1240", "-o", str(plain)]) == 0
+    assert read_ekf(plain).ray_offset is None

@@ -18,6 +18,7 @@ from hiatrack.sfm.ekf import (
     EkfConfig,
     EkfState,
     HeadEkf,
+    anchor,
     fold,
     initial_state,
     predict,
@@ -39,13 +40,13 @@ from hiatrack.sfm.model import (
 from hiatrack.synth.head import HeadSequenceSpec, synthesize_head_sequence
 
 
-def _random_case(rng, n=6, anchored=False):
+def _random_case(rng, n=6, anchored=False, offsets=False):
     uv0 = rng.uniform(-150, 150, (n, 2))
-    x = np.zeros(N_MOTION + n)
+    x = np.zeros(N_MOTION + n + (2 * n if offsets else 0))
     x[:3] = rng.normal(0, [20, 20, 0.02])
     x[3:6] = rng.normal(0, 0.05, 3)
     x[BETA] = 1 / rng.uniform(800, 2000)
-    x[N_MOTION:] = rng.uniform(-600, 400, n)
+    x[N_MOTION:N_MOTION + n] = rng.uniform(-600, 400, n)
     centre = np.array([5.0, -3.0, rng.uniform(-500, 300)])
     model = MeasurementModel.first_frame(uv0, centre)
     if anchored:
@@ -56,14 +57,19 @@ def _random_case(rng, n=6, anchored=False):
         aR[n // 2:] = rodrigues_to_matrix(rng.normal(0, 0.3, 3))
         aT[n // 2:] = rng.normal(0, 15, 3)
         model = MeasurementModel(uv0, centre, aR, aT)
+    if offsets:
+        x[N_MOTION + n:] = rng.normal(0, 3, 2 * n)
+        model = dataclasses.replace(model, offset_start=N_MOTION + n)
     q = rng.normal(size=4)
     return x, quaternion_to_matrix(q / np.linalg.norm(q)), model
 
 
 @pytest.mark.parametrize("seed", range(6))
 @pytest.mark.parametrize("anchored", [False, True])
-def test_jacobian_matches_finite_differences(seed, anchored):
-    x, R_q, model = _random_case(np.random.default_rng(seed), anchored=anchored)
+@pytest.mark.parametrize("offsets", [False, True])
+def test_jacobian_matches_finite_differences(seed, anchored, offsets):
+    x, R_q, model = _random_case(np.random.default_rng(seed), anchored=anchored,
+                                 offsets=offsets)
     features = np.array([0, 2, 3, 5])
     _, H, _ = measure_and_jacobian(x, R_q, model, features)
     Hn = numeric_jacobian(x, R_q, model, features)
@@ -71,6 +77,10 @@ def test_jacobian_matches_finite_differences(seed, anchored):
     np.testing.assert_allclose(H / scale, Hn / scale, atol=2e-6)
     # columns of features not measured are zero
     assert np.all(H[:, N_MOTION + 1] == 0) and np.all(H[:, N_MOTION + 4] == 0)
+    if offsets:
+        o = model.offset_start
+        assert np.all(H[:, [o + 2, o + 3, o + 8, o + 9]] == 0)
+        assert np.all(np.abs(H[:, [o, o + 1]]).max(axis=0) > 0.1)
 
 
 def test_euler_derivatives_and_small_angles():
@@ -130,19 +140,23 @@ def short_sequence():
 
 
 @pytest.mark.parametrize("motion", ["identity", "velocity"])
-def test_pure_functions_agree_with_stateful_filter(short_sequence, motion):
+@pytest.mark.parametrize("offsets", [False, True])
+def test_pure_functions_agree_with_stateful_filter(short_sequence, motion, offsets):
     seq = short_sequence
     uv = seq.uv - seq.spec.principal_point
     seen = np.all(np.isfinite(uv), axis=2)
-    cfg = _config(fixed_depth_mm=float(seq.depth()[0, 0]), iterations=2, motion_model=motion)
+    cfg = _config(fixed_depth_mm=float(seq.depth()[0, 0]), iterations=2, motion_model=motion,
+                  ray_offsets=offsets)
     filt = HeadEkf.start(uv[0], seen[0], cfg)
     state, model, fixed = initial_state(uv[0], seen[0], cfg)
     n = len(fixed)
-    assert len(state.x) == N_MOTION + n + (6 if motion == "velocity" else 0)
+    nv = 6 if motion == "velocity" else 0
+    assert len(state.x) == N_MOTION + n + nv + (2 * n if offsets else 0)
+    assert model.offset_start == (N_MOTION + n + nv if offsets else -1)
     for k in range(1, 12):
         feats = np.flatnonzero(seen[k] & seen[0])
         filt.step(uv[k, feats], feats)
-        F = transition(len(state.x), n) if motion == "velocity" else None
+        F = transition(len(state.x), n, nv) if motion == "velocity" else None
         state = predict(state, process_noise(state.x, cfg, fixed), F)
         state, _ = update(state, uv[k, feats], feats, model, cfg.sigma_px, cfg.iterations)
         np.testing.assert_allclose(filt.state.x, state.x, rtol=0, atol=1e-12)
@@ -250,6 +264,62 @@ def test_locked_on_a_wrong_solution_is_a_status(short_sequence):
     # the same tracks without the test run to the end
     res = run_filter(bad, np.arange(seq.n_frames), dataclasses.replace(cfg, nis_window=0))
     assert not res.diverged
+
+
+def test_ray_offsets_recover_the_first_frame_noise():
+    """With ray offsets the filter re-estimates each feature's first image
+    position. On the experiment's noisy sequence (frontal view to profile,
+    Δn = 3, six seeds) the estimated offsets undo much of the first frame's
+    noise, and the structure is closer to the truth than with eq. 5.2's
+    exact rays."""
+    spec = HeadSequenceSpec(focal_px=1700.0, frames=91, noise_px=3.0)
+    offset_ratio, structure_ratio = [], []
+    for seed in range(6):
+        seq = synthesize_head_sequence(spec, np.random.default_rng(seed), outlines=False)
+        start = seq.frontal_frame
+        uv = seq.uv[start:] - spec.principal_point
+        fixed = 3  # l_eye_outer, visible to the profile
+        cfg = _config(fixed_feature=fixed, fixed_depth_mm=float(seq.depth()[start, fixed]),
+                      feature_depths_mm=((18, 1300.0), (19, 1300.0)), sigma_px=2.0,
+                      sigma_rotation_deg=1.0, sigma_translation_mm=1.0, iterations=3)
+        frames = np.arange(len(uv))
+        plain = run_filter(uv, frames, cfg)
+        res = run_filter(uv, frames, dataclasses.replace(cfg, ray_offsets=True))
+        assert plain.ray_offset is None and res.ray_offset.shape == (len(uv), 24, 2)
+        assert not res.diverged
+        first = res.anchor_frame == 0
+        np.testing.assert_array_equal(res.ray_offset[0][first], 0.0)
+        assert np.all(np.isnan(res.ray_offset[0][~first]))
+        # the offsets that would make the noisy first positions exact
+        n_seen = np.sum(np.all(np.isfinite(uv), axis=2), axis=0)
+        judged = first & (n_seen >= 10)
+        wanted = (seq.uv_true[start] - seq.uv[start])[judged]
+        err = res.ray_offset[-1][judged] - wanted
+        offset_ratio.append(np.sqrt(np.mean(err ** 2) / np.mean(wanted ** 2)))
+        P_true = seq.points_head @ seq.rotation[start].T + seq.translation[start]
+        rms = [np.sqrt(np.mean(np.sum((r.points_head + r.centre_camera - P_true)[judged] ** 2,
+                                      axis=1))) for r in (res, plain)]
+        structure_ratio.append(rms[0] / rms[1])
+    # measured: 0.50-0.83 (mean 0.61) and 0.55-1.01 (mean 0.74)
+    assert np.mean(offset_ratio) < 0.75 and max(offset_ratio) < 0.95
+    assert np.mean(structure_ratio) < 0.85
+
+
+def test_anchor_starts_ray_offsets_afresh():
+    rng = np.random.default_rng(4)
+    x, _, model = _random_case(rng, n=4, offsets=True)
+    x[3:6] = 0
+    P = np.eye(len(x))
+    state = EkfState(x, P, np.array([1.0, 0, 0, 0]))
+    new, new_model = anchor(state, model, np.array([2]), np.array([[10.0, -5.0]]),
+                            np.array([1300.0]), 30.0, offset_var=4.0)
+    o = model.offset_start + 4
+    assert new.x[o] == 0 and new.x[o + 1] == 0
+    np.testing.assert_array_equal(new.P[o, :o], 0.0)
+    assert new.P[o, o] == 4.0 and new.P[o + 1, o + 1] == 4.0
+    np.testing.assert_array_equal(new.x[model.offset_start:o], x[model.offset_start:o])
+    np.testing.assert_array_equal(new_model.uv0[2], [10.0, -5.0])
+    assert new_model.offset_start == model.offset_start
 
 
 def test_missing_measurements_leave_unmeasured_features_alone():
