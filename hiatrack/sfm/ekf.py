@@ -278,7 +278,7 @@ def process_noise(x: np.ndarray, config: EkfConfig, fixed: np.ndarray) -> np.nda
     return np.diag(d)
 
 
-def transition(n_state: int, n_features: int, n_velocity: int | None = None) -> np.ndarray:
+def transition(n_state: int, n_features: int, n_velocity: int) -> np.ndarray:
     """State transition ``F`` of the dynamics: the identity, plus
     ``t += V`` and ``ω += Ω`` when the state carries the six velocities
     after the α.
@@ -287,9 +287,9 @@ def transition(n_state: int, n_features: int, n_velocity: int | None = None) -> 
     ----------
     n_state : int
     n_features : int
-    n_velocity : int, optional
-        0 or 6; by default 6 if ``n_state > 7 + N`` (a state without ray
-        offsets).
+    n_velocity : int
+        0 or 6 (:attr:`EkfConfig.n_velocity`); the state's length alone
+        cannot tell, since ray offsets may follow.
 
     Returns
     -------
@@ -297,7 +297,9 @@ def transition(n_state: int, n_features: int, n_velocity: int | None = None) -> 
     """
     F = np.eye(n_state)
     v0 = N_MOTION + n_features
-    if (n_state > v0 if n_velocity is None else n_velocity):
+    if n_velocity not in (0, 6):
+        raise HiatrackError(f"head EKF: n_velocity must be 0 or 6, got {n_velocity!r}")
+    if n_velocity:
         for k, row in enumerate((T_X, T_Y, T_ZB, W_X, W_X + 1, W_X + 2)):
             F[row, v0 + k] = 1.0
     return F
@@ -398,7 +400,7 @@ def fold(state: EkfState) -> EkfState:
 
 def anchor(state: EkfState, model: MeasurementModel, features: np.ndarray, uv: np.ndarray,
            depths_mm: np.ndarray, alpha_std_mm: float,
-           offset_var: float = 0.0) -> tuple[EkfState, MeasurementModel]:
+           offset_var: float | None = None) -> tuple[EkfState, MeasurementModel]:
     """Start features first seen now: their eq. 5.2 rays are those of
     ``uv`` in the current camera frame, posed with the current estimate.
 
@@ -413,9 +415,9 @@ def anchor(state: EkfState, model: MeasurementModel, features: np.ndarray, uv: n
         Initial depths from the camera centre.
     alpha_std_mm : float
         Their initial std (no correlation with the rest of the state).
-    offset_var : float
-        Initial variance of their ray offsets (px², zero mean), when the
-        state carries them.
+    offset_var : float, optional
+        Initial variance of their ray offsets (px², zero mean); required
+        when the state carries them.
 
     Returns
     -------
@@ -429,6 +431,9 @@ def anchor(state: EkfState, model: MeasurementModel, features: np.ndarray, uv: n
     P[:, j] = 0.0
     P[j, j] = float(alpha_std_mm) ** 2
     if model.offset_start >= 0:
+        if offset_var is None:
+            raise HiatrackError("head EKF: anchor needs offset_var when the state carries "
+                                "ray offsets")
         o = np.concatenate([model.offset_start + 2 * features,
                             model.offset_start + 2 * features + 1])
         x[o] = 0.0

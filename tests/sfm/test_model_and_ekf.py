@@ -197,14 +197,16 @@ def test_constant_velocity_transition():
     """``t += V`` and ``ω += Ω``; everything else (β, α, the velocities)
     stays; the covariance is propagated as F P Fᵀ + Q."""
     n = 3
-    F = transition(N_MOTION + n + 6, n)
+    F = transition(N_MOTION + n + 6, n, 6)
     x = np.arange(N_MOTION + n + 6, dtype=float) + 1.0
     y = F @ x
     v0 = N_MOTION + n
     np.testing.assert_array_equal(y[:3], x[:3] + x[v0:v0 + 3])
     np.testing.assert_array_equal(y[3:6], x[3:6] + x[v0 + 3:v0 + 6])
     np.testing.assert_array_equal(y[6:], x[6:])
-    np.testing.assert_array_equal(transition(N_MOTION + n, n), np.eye(N_MOTION + n))
+    np.testing.assert_array_equal(transition(N_MOTION + n, n, 0), np.eye(N_MOTION + n))
+    # a state with ray offsets but no velocities keeps the identity
+    np.testing.assert_array_equal(transition(N_MOTION + 3 * n, n, 0), np.eye(N_MOTION + 3 * n))
     rng = np.random.default_rng(2)
     A = rng.normal(size=(len(x), len(x)))
     P = A @ A.T
@@ -320,6 +322,8 @@ def test_anchor_starts_ray_offsets_afresh():
     np.testing.assert_array_equal(new.x[model.offset_start:o], x[model.offset_start:o])
     np.testing.assert_array_equal(new_model.uv0[2], [10.0, -5.0])
     assert new_model.offset_start == model.offset_start
+    with pytest.raises(HiatrackError, match="offset_var"):
+        anchor(state, model, np.array([2]), np.array([[10.0, -5.0]]), np.array([1300.0]), 30.0)
 
 
 def test_missing_measurements_leave_unmeasured_features_alone():
