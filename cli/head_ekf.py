@@ -166,6 +166,18 @@ def head_ekf():
               help="Extension: also estimate each feature's first image position (2 more "
                    "states per feature, prior std --sigma-px) instead of taking it as exact "
                    "(eq. 5.2). Written to /ray_offset. What it gains: docs/head_ekf.md.")
+@click.option("--smooth", is_flag=True,
+              help="Extension: after filtering, also refine the whole track at once "
+                   "(maximum a posteriori poses and structure of all frames, with a "
+                   "constant-velocity motion prior; hiatrack.sfm.smooth). Written to "
+                   "/smoothed_* beside the filter's own estimates; docs/head_ekf.md.")
+@click.option("--smooth-sigma-rotation", "smooth_sigma_rotation_deg", type=_POSITIVE,
+              default=0.3, show_default=True, metavar="DEG",
+              help="--smooth: std of the change of the interframe rotation per frame "
+                   "(angular acceleration, deg/frame^2); raise it for fast motion.")
+@click.option("--smooth-sigma-translation", "smooth_sigma_translation_mm", type=_POSITIVE,
+              default=0.5, show_default=True, metavar="MM",
+              help="--smooth: std of the rotation centre's second difference (mm/frame^2).")
 @click.option("--iterations", type=click.IntRange(min=1), default=3, show_default=True,
               help="Update iterations (1: plain EKF; more: iterated EKF).")
 @click.option("--nis-limit", type=_POSITIVE, default=100.0, show_default=True,
@@ -186,7 +198,8 @@ def filter_(ctx, tracks, calibration, camera_name, focal_px, size, fixed_feature
             estimate_focal, focal_std_rel, sigma_px, motion_model, sigma_translation_mm,
             sigma_rotation_deg, sigma_velocity_mm, sigma_angular_velocity_deg,
             velocity_std_mm, angular_velocity_std_deg, sigma_alpha_mm, sigma_beta_rel,
-            alpha_std_mm, ray_offsets, iterations, nis_limit, diverge_frames, nis_window,
+            alpha_std_mm, ray_offsets, smooth, smooth_sigma_rotation_deg,
+            smooth_sigma_translation_mm, iterations, nis_limit, diverge_frames, nis_window,
             nis_window_limit, min_features):
     """Run the head EKF on TRACKS (tracks.csv)."""
     from hiatrack.actions.head_ekf import HeadEkfOptions, image_geometry, run_head_ekf
@@ -207,8 +220,14 @@ def filter_(ctx, tracks, calibration, camera_name, focal_px, size, fixed_feature
                     diverge_frames=diverge_frames,
                     nis_window=nis_window, nis_window_limit=nis_window_limit,
                     min_features=min_features)
+    smooth_config = None
+    if smooth:
+        from hiatrack.sfm.smooth import SmoothConfig
+
+        smooth_config = SmoothConfig(sigma_rotation_deg=smooth_sigma_rotation_deg,
+                                     sigma_translation_mm=smooth_sigma_translation_mm)
     options = HeadEkfOptions(frames=frames, plot_dir=plot_dir, progress=ctx.obj["progress"],
-                             command=ctx.obj["command"])
+                             command=ctx.obj["command"], smooth=smooth_config)
     outcome = run_head_ekf(tracks, output, geometry, fixed_feature, settings, feature_depths,
                            options)
     if not ctx.obj["quiet"]:
@@ -220,6 +239,8 @@ def filter_(ctx, tracks, calibration, camera_name, focal_px, size, fixed_feature
                 f"{np.nanmean(outcome.residual_px):.2f} px mean, "
                 f"{np.nanmax(outcome.residual_px[ok]) if ok.any() else float('nan'):.2f} px max")
         click.echo(line)
+        if outcome.smoothed_message is not None:
+            click.echo(f"{outcome.output}: {outcome.smoothed_message}")
         for path in outcome.plots:
             click.echo(f"plot: {path}")
 
@@ -281,9 +302,12 @@ def warp(ctx, landmarks, calibration, camera_name, focal_px, size, depth_mm, out
               help="Drop outline rays passing farther than this from the model's contour.")
 @click.option("--samples", type=click.IntRange(min=3), default=48, show_default=True,
               help="Points per outline in the mesh.")
+@click.option("--smoothed", is_flag=True,
+              help="Move the model with the smoothed track (/smoothed_*, written by "
+                   "head-ekf --smooth) instead of the filter's.")
 @click.pass_context
 def attach(ctx, ekf, outlines, model, output, mesh_path, model_frame, max_distance_mm,
-           samples):
+           samples, smoothed):
     """Attachment points from head outlines (§5.3, Figures 5.7-5.8).
 
     EKF is the filter's ekf.h5, OUTLINES an outlines.csv (frame,point,u,v),
@@ -296,7 +320,7 @@ def attach(ctx, ekf, outlines, model, output, mesh_path, model_frame, max_distan
 
     outcome = run_attach(ekf, outlines, model, output, model_frame=model_frame,
                          mesh_path=mesh_path, max_distance_mm=max_distance_mm,
-                         samples=samples, progress=ctx.obj["progress"])
+                         samples=samples, progress=ctx.obj["progress"], smoothed=smoothed)
     if not ctx.obj["quiet"]:
         import numpy as np
 

@@ -100,12 +100,16 @@ class HeadEkfOptions:
         Folder for the Figure 5.2–5.5 plots.
     progress : bool
     command : str or None
+    smooth : SmoothConfig or None
+        Also smooth the whole track (:mod:`hiatrack.sfm.smooth`) with these
+        settings (their ``sigma_px`` replaced by the filter's).
     """
 
     frames: tuple = (None, None)
     plot_dir: Path | None = None
     progress: bool = True
     command: str | None = None
+    smooth: object | None = None
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -119,6 +123,8 @@ class HeadEkfOutcome:
     residual_px: np.ndarray
     geometry: ImageGeometry
     plots: tuple
+    smoothed: object | None = None
+    smoothed_message: str | None = None
 
 
 def build_config(tracks, fixed_feature: str, feature_depths: dict, **settings):
@@ -181,25 +187,51 @@ def run_head_ekf(tracks_path: str | Path, output: str | Path, geometry: ImageGeo
         result, residual_uv=geometry.residual_to_px(result.residual_uv),
         ray_offset=None if result.ray_offset is None
         else geometry.residual_to_px(result.ray_offset))
-    config_json = json.dumps({**dataclasses.asdict(config),
+    extra = {}
+    smoothed = smoothed_message = None
+    if options.smooth is not None:
+        smooth_config = dataclasses.replace(options.smooth, sigma_px=config.sigma_px)
+        extra["smooth"] = dataclasses.asdict(smooth_config)
+        smoothed, smoothed_message = smooth_result(uv, result, config, smooth_config)
+    config_json = json.dumps({**dataclasses.asdict(config), **extra,
                               "feature_ids": list(tracks.feature_ids),
                               "fixed_feature_label": str(fixed_feature)}, sort_keys=True)
     write_ekf(output, result, tracks.feature_ids, focal_px=geometry.focal_px,
               principal_point=geometry.principal_point, image_size=geometry.size,
               fixed_feature=str(fixed_feature), config_json=config_json,
-              command=options.command)
+              command=options.command, smoothed=smoothed, smoothed_message=smoothed_message)
     plots = ()
     if options.plot_dir is not None:
         plots = plot_figures(options.plot_dir, result, tracks.feature_ids, residual_px,
-                             geometry.size)
+                             geometry.size, smoothed)
     return HeadEkfOutcome(Path(output), result, tracks.feature_ids, residual_px, geometry,
-                          plots)
+                          plots, smoothed, smoothed_message)
 
 
-def plot_figures(folder: str | Path, result, feature_ids, residual_px, size) -> tuple:
+def smooth_result(uv, result, config, smooth_config):
+    """The batch smoothing of a filtered track (:func:`hiatrack.sfm.smooth.
+    smooth_track` started from it), or ``None`` with the reason when the
+    filter diverged. Returns ``(SmoothResult or None, message)``."""
+    from hiatrack.sfm.smooth import smooth_track
+
+    if result.diverged:
+        return None, "not smoothed: the filter diverged"
+    # the filter's focal length (its own estimate with --estimate-focal)
+    focal_px = 1.0 / float(result.beta[np.flatnonzero(np.isfinite(result.beta))[-1]])
+    smoothed = smooth_track(uv, focal_px, config.fixed_feature, result.rotation,
+                            result.translation, result.points_head, smooth_config)
+    state = "converged" if smoothed.success else "stopped before converging"
+    message = (f"smoothed ({state}): {int(smoothed.refined.sum())} features refined, "
+               f"reprojection RMS {smoothed.rms_px:.2f} px")
+    return smoothed, message
+
+
+def plot_figures(folder: str | Path, result, feature_ids, residual_px, size,
+                 smoothed=None) -> tuple:
     """Figures 5.2–5.5 as PNG files: structure (α, cm), translation (cm),
     rotation (quaternion) and residuals (fractions of the image extent) per
-    frame. Returns the paths written."""
+    frame; a smoothed track (``SmoothResult``), when given, dotted on the
+    translation and rotation plots. Returns the paths written."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -230,15 +262,24 @@ def plot_figures(folder: str | Path, result, feature_ids, residual_px, size) -> 
             axes.plot(frames, values[:, 1], label=labels[1])
             ax2 = axes.twinx()
             ax2.plot(frames, values[:, 2], "k--", label=labels[2])
+            if smoothed is not None:
+                t = smoothed.translation / 10.0
+                for j, colour in ((0, "C0"), (1, "C1")):
+                    axes.plot(frames, t[:, j], ":", color=colour, label=f"{labels[j]} smoothed")
+                ax2.plot(frames, t[:, 2], "k:", label=f"{labels[2]} smoothed")
             ax2.set_ylabel("t_Z (cm)")
             ax2.legend(loc="upper right", fontsize=7)
         else:
             for j in range(values.shape[1]):
                 axes.plot(frames, values[:, j], lw=1, label=labels[j])
+            if name == "rotation.png" and smoothed is not None:
+                for j in range(4):
+                    axes.plot(frames, smoothed.rotation[:, j], ":", color=f"C{j}",
+                              label=f"{labels[j]} smoothed")
         axes.set_title(title, fontsize=10)
         axes.set_xlabel("frame")
         if values.shape[1] <= 8:
-            axes.legend(loc="upper left", fontsize=7)
+            axes.legend(loc="upper left", fontsize=7, ncol=2 if smoothed is not None else 1)
         axes.grid(alpha=0.3)
         fig.tight_layout()
         path = folder / name
@@ -340,10 +381,10 @@ class AttachOutcome:
 
 def run_attach(ekf_path, outlines_path, model_path, output, *, model_frame: int | None = None,
                mesh_path=None, max_distance_mm: float = 30.0, samples: int = 48,
-               progress: bool = True) -> AttachOutcome:
-    """Attachment points (§5.3) from the EKF's motion, the head outlines and
-    the warped model; writes a ``.ply`` point cloud (head frame) and
-    optionally the strip mesh."""
+               progress: bool = True, smoothed: bool = False) -> AttachOutcome:
+    """Attachment points (§5.3) from the EKF's motion (its smoothed track
+    with ``smoothed``), the head outlines and the warped model; writes a
+    ``.ply`` point cloud (head frame) and optionally the strip mesh."""
     from hiatrack.head.attach import attachment_mesh, attachment_points
     from hiatrack.head.shape import HeadMesh
     from hiatrack.io.ekf_h5 import read_ekf
@@ -352,6 +393,11 @@ def run_attach(ekf_path, outlines_path, model_path, output, *, model_frame: int 
     from hiatrack.sfm.ekf import STATUS_DIVERGED
 
     ekf = read_ekf(ekf_path)
+    try:
+        rotation, translation = ekf.smoothed_tracks() if smoothed else (ekf.rotation,
+                                                                        ekf.translation)
+    except HiatrackError as exc:
+        raise HiatrackError(f"{ekf_path}: {exc}") from None
     outlines = read_outlines_csv(outlines_path)
     model = read_head_model(model_path)
     frame = model_frame
@@ -359,7 +405,7 @@ def run_attach(ekf_path, outlines_path, model_path, output, *, model_frame: int 
         frame = int(model.attrs.get("frame", -1))
         if frame < 0 or frame not in set(ekf.frames.tolist()):
             frame = int(ekf.frames[0])
-    R_m, t_m = ekf.pose(frame)
+    R_m, t_m = ekf.pose(frame, smoothed)
     if not (np.all(np.isfinite(R_m)) and np.all(np.isfinite(t_m))):
         raise HiatrackError(f"{ekf_path}: no EKF pose at the model's frame {frame}")
     # the model is in the camera frame of its (frontal) frame: into the head frame
@@ -373,8 +419,7 @@ def run_attach(ekf_path, outlines_path, model_path, output, *, model_frame: int 
                             f"({ekf.frames[0]}..{ekf.frames[-1]})")
     pp = np.asarray(ekf.attrs["principal_point"], np.float64)
     focal = float(ekf.attrs["focal_px"])
-    att = attachment_points(head, quaternion_to_matrix(ekf.rotation[rows]),
-                            ekf.translation[rows],
+    att = attachment_points(head, quaternion_to_matrix(rotation[rows]), translation[rows],
                             [outlines[int(ekf.frames[k])] for k in rows], focal, pp,
                             max_distance_mm=max_distance_mm)
     if not len(att.points_head):

@@ -20,11 +20,18 @@
 | ``/velocity`` | (T, 6) float64 | extension, ``--motion velocity`` only: see below |
 | ``/velocity_std`` | (T, 6) float64 | extension, the same: their standard deviations |
 | ``/ray_offset`` | (T, N, 2) float64, px | extension, ``--ray-offsets`` only: see below |
+| ``/smoothed_translation`` | (T, 3) float64, mm | extension, ``--smooth`` only: smoothed ``t`` |
+| ``/smoothed_rotation`` | (T, 4) float64 | extension, the same: its quaternions ``(w, x, y, z)`` |
+| ``/smoothed_points_head`` | (N, 3) float64, mm | extension, the same: structure (NaN: left out) |
 
 ``/velocity`` holds the velocity of the rotation centre (mm/frame) and the
 angular velocity ``Ω`` (rad/frame) of the constant-velocity model.
 ``/ray_offset`` holds the estimated correction ``(δu, δv)`` of each
 feature's first image position (ideal pixels; NaN before it is seen).
+``/smoothed_*`` hold the batch smoothing of the whole track
+(:mod:`hiatrack.sfm.smooth`) in the same head frame and conventions as
+``/translation``, ``/rotation`` and ``/points_head``, which stay the
+filter's; root attribute ``smoothed_message`` says how it ended.
 
 The head frame has the camera's axes at the first frame and its origin at
 the rotation centre (root attribute ``centre_camera``, mm, in the first
@@ -73,9 +80,13 @@ class EkfFile:
     velocity: np.ndarray | None = None
     velocity_std: np.ndarray | None = None
     ray_offset: np.ndarray | None = None
+    smoothed_translation: np.ndarray | None = None
+    smoothed_rotation: np.ndarray | None = None
+    smoothed_points_head: np.ndarray | None = None
 
-    def pose(self, frame: int):
-        """``(R, t)`` head -> camera at a frame number."""
+    def pose(self, frame: int, smoothed: bool = False):
+        """``(R, t)`` head -> camera at a frame number (of the smoothed
+        track with ``smoothed``)."""
         from hiatrack.geometry import quaternion_to_matrix
 
         rows = np.flatnonzero(self.frames == frame)
@@ -83,12 +94,30 @@ class EkfFile:
             raise HiatrackError(f"frame {frame} is not in the EKF result "
                                 f"({self.frames[0]}..{self.frames[-1]})")
         k = rows[0]
+        if smoothed:
+            rotation, translation = self.smoothed_tracks()
+            return quaternion_to_matrix(rotation[k]), translation[k].copy()
         return quaternion_to_matrix(self.rotation[k]), self.translation[k].copy()
+
+    def smoothed_tracks(self):
+        """``(rotation (T, 4), translation (T, 3))`` of the smoothed track.
+
+        Raises
+        ------
+        HiatrackError
+            When the file holds none (written without ``--smooth``, or the
+            filter diverged).
+        """
+        if self.smoothed_rotation is None or self.smoothed_translation is None:
+            why = self.attrs.get("smoothed_message", "written without --smooth")
+            raise HiatrackError(f"the EKF result holds no smoothed track ({why})")
+        return self.smoothed_rotation, self.smoothed_translation
 
 
 def write_ekf(path: str | Path, result, feature_ids, *, focal_px: float, principal_point,
               image_size, fixed_feature: str, config_json: str | None = None,
-              command: str | None = None) -> None:
+              command: str | None = None, smoothed=None,
+              smoothed_message: str | None = None) -> None:
     """Write an :class:`~hiatrack.sfm.ekf.EkfResult` atomically.
 
     Parameters
@@ -104,6 +133,10 @@ def write_ekf(path: str | Path, result, feature_ids, *, focal_px: float, princip
     fixed_feature : str
     config_json : str, optional
     command : str, optional
+    smoothed : SmoothResult, optional
+        The batch smoothing of the track (``/smoothed_*``).
+    smoothed_message : str, optional
+        Root attribute ``smoothed_message`` (e.g. why there is none).
     """
     import h5py
 
@@ -122,6 +155,10 @@ def write_ekf(path: str | Path, result, feature_ids, *, focal_px: float, princip
         value = getattr(result, name, None)
         if value is not None and np.any(np.isfinite(value)):
             data[name] = np.asarray(value, np.float64)
+    if smoothed is not None:
+        data["smoothed_translation"] = np.asarray(smoothed.translation, np.float64)
+        data["smoothed_rotation"] = np.asarray(smoothed.rotation, np.float64)
+        data["smoothed_points_head"] = np.asarray(smoothed.points_head, np.float64)
     with atomic_path(path) as tmp:
         with h5py.File(tmp, "w") as h5:
             for key, value in provenance(FORMAT, FORMAT_VERSION, command).items():
@@ -136,6 +173,8 @@ def write_ekf(path: str | Path, result, feature_ids, *, focal_px: float, princip
             h5.attrs["message"] = str(result.message)
             if config_json is not None:
                 h5.attrs["config"] = config_json
+            if smoothed_message is not None:
+                h5.attrs["smoothed_message"] = str(smoothed_message)
             for name, value in data.items():
                 h5.create_dataset(name, data=value)
             h5.create_dataset("feature_ids", data=np.array([str(f) for f in feature_ids],
@@ -167,7 +206,8 @@ def read_ekf(path: str | Path) -> EkfFile:
         if missing:
             raise HiatrackError(f"{path}: missing dataset(s) {', '.join(missing)}")
         arrays = {k: h5[k][()] for k in _ARRAYS}
-        for k in ("velocity", "velocity_std", "ray_offset"):
+        for k in ("velocity", "velocity_std", "ray_offset", "smoothed_translation",
+                  "smoothed_rotation", "smoothed_points_head"):
             if k in h5:
                 arrays[k] = h5[k][()]
         ids = tuple(k.decode() if isinstance(k, bytes) else str(k)

@@ -115,7 +115,7 @@ def test_head_ekf_pipeline(synthetic, tmp_path, capsys):
     ekf2 = tmp_path / "ekf_frontal.h5"
     assert main(["-q", "head-ekf", str(synthetic / "tracks.csv"), "--focal", "1700", "--size",
                  "760", "484", "--fix-feature", "0", "--depth", "1243", "--frames", "10:",
-                 "-o", str(ekf2)]) == 0
+                 "--smooth", "-o", str(ekf2)]) == 0
     model = tmp_path / "model.h5"
     assert main(["head-ekf", "warp", str(synthetic / "frontal_landmarks.csv"), "--calibration",
                  str(synthetic / "calibration.toml"), "--depth", "1300", "--image",
@@ -127,6 +127,9 @@ def test_head_ekf_pipeline(synthetic, tmp_path, capsys):
                  "-o", str(tmp_path / "att.ply"), "--mesh", str(tmp_path / "att_mesh.ply")]) == 0
     assert (tmp_path / "att.ply").stat().st_size > 0
     assert (tmp_path / "att_mesh.ply").stat().st_size > 0
+    assert main(["-q", "head-ekf", "attach", str(ekf2), str(synthetic / "outlines.csv"),
+                 str(model), "--smoothed", "-o", str(tmp_path / "att_s.ply")]) == 0
+    assert (tmp_path / "att_s.ply").stat().st_size > 0
 
 
 def test_head_ekf_errors_and_help(synthetic, tmp_path, capsys):
@@ -173,3 +176,39 @@ def test_head_ekf_ray_offsets_written(synthetic, tmp_path):
     assert main(["-q", "head-ekf", str(synthetic / "tracks.csv"), "--focal", "1700", "--size",
                  "760", "484", "--fix-feature", "0", "--depth", "1240", "-o", str(plain)]) == 0
     assert read_ekf(plain).ray_offset is None
+
+
+def test_head_ekf_smooth_written(synthetic, tmp_path, capsys):
+    truth = read_head_truth(synthetic / "ground_truth" / "truth.h5")
+    from hiatrack.geometry import quaternion_to_matrix, rotation_angle_deg
+
+    out = tmp_path / "ekf_s.h5"
+    base = ["head-ekf", str(synthetic / "tracks.csv"), "--focal", "1700", "--size", "760",
+            "484", "--fix-feature", "0", "--depth", "1240"]
+    assert main([*base, "--smooth", "--smooth-sigma-rotation", "0.5", "-o", str(out),
+                 "--plot", str(tmp_path / "plots")]) == 0
+    printed = capsys.readouterr().out
+    assert "smoothed (converged): 24 features refined" in printed
+    ekf = read_ekf(out)
+    assert ekf.smoothed_rotation.shape == (21, 4) and ekf.smoothed_translation.shape == (21, 3)
+    assert ekf.smoothed_points_head.shape == (24, 3)
+    assert ekf.attrs["smoothed_message"].startswith("smoothed (converged)")
+    import json
+
+    cfg = json.loads(ekf.attrs["config"])
+    assert cfg["smooth"]["sigma_rotation_deg"] == 0.5 and cfg["smooth"]["sigma_px"] == 2.0
+    # the filter's own estimates stay as they were; the smoothed track is
+    # closer to the truth (±1 px noise, 3 degrees of yaw a frame)
+    R_true = quaternion_to_matrix(truth.rotation) @ quaternion_to_matrix(truth.rotation[0]).T
+    err_f = rotation_angle_deg(R_true, quaternion_to_matrix(ekf.rotation))
+    err_s = rotation_angle_deg(R_true, quaternion_to_matrix(ekf.smoothed_rotation))
+    assert err_s.max() < 2.0 and err_s.max() < err_f.max()
+    R, t = ekf.pose(int(ekf.frames[5]), smoothed=True)
+    np.testing.assert_allclose(t, ekf.smoothed_translation[5])
+    plain = tmp_path / "ekf.h5"
+    assert main(["-q", *base, "-o", str(plain)]) == 0
+    with pytest.raises(HiatrackError, match="no smoothed track"):
+        read_ekf(plain).pose(int(ekf.frames[5]), smoothed=True)
+    assert main(["head-ekf", "attach", str(plain), str(synthetic / "outlines.csv"), "m.h5",
+                 "--smoothed", "-o", str(tmp_path / "p.ply")]) == 2
+    assert "no smoothed track (written without --smooth)" in capsys.readouterr().err
