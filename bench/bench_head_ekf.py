@@ -1,9 +1,10 @@
 """``make bench``: milliseconds per head-EKF step (predict + update, eq.
 5.1-5.4, Joseph form) for N = 10, 30, 100 features, plain EKF and the
 iterated EKF with 3 updates (the ``hiatrack head-ekf`` default), the latter
-with the ray-offset extension (``--ray-offsets``: 7 + 3N states), and for
-comparison one batch bundle adjustment of the same 30 frames
-(``scipy.optimize.least_squares``), issue 9.
+with the ray-offset extension (``--ray-offsets``: 7 + 3N states), the
+batch smoothing of the IEKF-3's track (``--smooth``, seconds for the whole
+sequence), and for comparison one batch bundle adjustment of the same 30
+frames (``scipy.optimize.least_squares``), issue 9.
 
 Random features on a 200 mm sphere turning 1.5 degrees a frame in front of
 a 1700 px camera, all visible. Single process.
@@ -43,10 +44,11 @@ def main(argv=None) -> int:
     sys.path.insert(0, str(ROOT))
     from hiatrack.sfm.bundle import bundle_adjust
     from hiatrack.sfm.ekf import EkfConfig, run_filter
+    from hiatrack.sfm.smooth import SmoothConfig, smooth_track
 
     print(f"head EKF, {args.frames} frames, best of {args.repeat}")
     print(f"{'N':>4} {'state':>5} {'EKF ms/step':>11} {'IEKF-3 ms/step':>14} "
-          f"{'+ray offsets':>12} {'BA s (30 frames)':>16} {'BA / EKF run':>12}")
+          f"{'+ray offsets':>12} {'smooth s':>8} {'BA s (30 frames)':>16} {'BA / EKF run':>12}")
     # warm-up (imports, first calls into LAPACK) outside the timings
     uv, depth, *_ = scene(10, args.frames, np.random.default_rng(0))
     run_filter(uv, np.arange(args.frames), EkfConfig(focal_px=1700.0, fixed_feature=0,
@@ -54,7 +56,7 @@ def main(argv=None) -> int:
     for n in (10, 30, 100):
         rng = np.random.default_rng(n)
         uv, depth, R, t, pts = scene(n, args.frames, rng)
-        times = {}
+        times, results = {}, {}
         for it, offsets in ((1, False), (3, False), (3, True)):
             cfg = EkfConfig(focal_px=1700.0, fixed_feature=0, fixed_depth_mm=float(depth[0]),
                             init_depth_mm=1250.0, centre_depth_mm=1300.0, sigma_px=0.6,
@@ -62,9 +64,16 @@ def main(argv=None) -> int:
             best = np.inf
             for _ in range(args.repeat):
                 t0 = time.perf_counter()
-                run_filter(uv, np.arange(args.frames), cfg)
+                results[it, offsets] = run_filter(uv, np.arange(args.frames), cfg)
                 best = min(best, time.perf_counter() - t0)
             times[it, offsets] = best
+        res = results[3, False]
+        smooth = np.inf
+        for _ in range(args.repeat):
+            t0 = time.perf_counter()
+            smooth_track(uv, 1700.0, 0, res.rotation, res.translation, res.points_head,
+                         SmoothConfig(sigma_px=0.6))
+            smooth = min(smooth, time.perf_counter() - t0)
         cam0 = pts + t
         t0 = time.perf_counter()
         R_rel = R @ R[0].T
@@ -74,7 +83,7 @@ def main(argv=None) -> int:
         ba = time.perf_counter() - t0
         per = {k: 1e3 * v / (args.frames - 1) for k, v in times.items()}
         print(f"{n:4d} {7 + n:5d} {per[1, False]:11.3f} {per[3, False]:14.3f} "
-              f"{per[3, True]:12.3f} {ba:16.2f} {ba / times[1, False]:11.0f}x")
+              f"{per[3, True]:12.3f} {smooth:8.2f} {ba:16.2f} {ba / times[1, False]:11.0f}x")
     return 0
 
 

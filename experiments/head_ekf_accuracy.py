@@ -40,18 +40,22 @@ level Δn, model and seed (every seed, none left out):
   landmarks, animated with the EKF's motion, matched to the outlines
   (noise Δn on the outlines too); their distance to the true head surface
   (median and 90th percentile, mm);
+* the batch smoothing of the EKF's track (``--smooth``, its defaults;
+  :mod:`hiatrack.sfm.smooth`): the rotation error per frame (max, RMS),
+  the head centre's error (max, % of depth), the 3-D structure error and
+  its ratio to the bundle adjustment's ("S ..." columns);
 * the status message (a divergence or a wrong-solution lock is a status).
 
 Then the acceptance lines of issue 9 for each model; the exit status is
-that of the default model (``identity``), the others' lines are printed as
-"(extra)". Then reference lines for Δn = 3 (what the tracks can tell at
-all): the worst-frame rotation error of the bundle adjustment, of
-``cv2.solvePnP`` given the true structure, and of the same filter started
-from the true structure (the features seen in the first frame at their true
-depths, std 2 mm, the others left out), and of that filter given the exact
-first-frame image positions too (what eq. 5.2's noisy rays cost); and eq.
-5.2's floor
-for the structure. Noise-free tracks are the same for every seed: Δn = 0
+that of the default model's filter (``identity``), the others' lines and
+the smoothed track's are printed as "(extra)". Then reference lines for
+Δn = 3 (what the tracks can tell at all): the worst-frame rotation error
+of the bundle adjustment, of ``cv2.solvePnP`` given the true structure,
+and of the same filter started from the true structure (the features seen
+in the first frame at their true depths, std 2 mm, the others left out),
+and of that filter given the exact first-frame image positions too (what
+eq. 5.2's noisy rays cost); and eq. 5.2's floor for the structure.
+Noise-free tracks are the same for every seed: Δn = 0
 runs seed 0 only.
 
 Usage: python experiments/head_ekf_accuracy.py [--seeds N] [--noise 0,3]
@@ -151,6 +155,7 @@ def evaluate(seq, start, settings, attach=True):
     from hiatrack.geometry import rotation_angle_deg
     from hiatrack.sfm.bundle import bundle_adjust
     from hiatrack.sfm.ekf import EkfConfig, run_filter
+    from hiatrack.sfm.smooth import SmoothConfig, smooth_track
 
     spec = seq.spec
     pp = spec.principal_point
@@ -210,11 +215,19 @@ def evaluate(seq, start, settings, attach=True):
                diverged=res.diverged)
     if res.diverged:
         out.update(ekf3d=np.nan, ba3d=np.nan, ekfz=np.nan, baz=np.nan, floor3d=np.nan,
+                   sm_rot_max=np.nan, sm_rot_rms=np.nan, sm_trans_max=np.nan, sm3d=np.nan,
                    ba_rot_max=np.nan, pnp_rot_max=np.nan, att_med=np.nan, att_p90=np.nan)
         return out
     t_first = res.translation - np.einsum("tij,j->ti", R_est, res.centre_camera)
     ba = bundle_adjust(uv, spec.focal_px, pp, fixed, R_est, t_first, P_ekf)
-    use = judged & np.all(np.isfinite(ba.points), axis=1)
+    # the batch smoothing of the EKF's track (``--smooth``, its defaults)
+    sm = smooth_track(uv - pp, spec.focal_px, fixed, res.rotation, res.translation,
+                      res.points_head, SmoothConfig(sigma_px=cfg.sigma_px))
+    R_sm = sm.rotation_matrices()
+    rot_sm = rotation_angle_deg(R_true, R_sm)
+    c_sm = np.einsum("tij,j->ti", R_sm, c0 - res.centre_camera) + sm.translation
+    trans_sm = np.linalg.norm(c_sm - c_true, axis=1) / c_true[:, 2]
+    use = judged & np.all(np.isfinite(ba.points), axis=1) & sm.refined
 
     def rms(P, depth_only=False):
         d = (P - P_true)[use]
@@ -224,6 +237,8 @@ def evaluate(seq, start, settings, attach=True):
     # image position, at its true depth
     P_ray = np.column_stack([uv[0] - pp, np.full(len(uv[0]), spec.focal_px)]) \
         * (P_true[:, 2] / spec.focal_px)[:, None]
+    out.update(sm_rot_max=float(rot_sm.max()), sm_rot_rms=float(np.sqrt(np.mean(rot_sm ** 2))),
+               sm_trans_max=float(trans_sm.max()), sm3d=rms(sm.points_head + res.centre_camera))
     out.update(ekf3d=rms(P_ekf), ba3d=rms(ba.points), ekfz=rms(P_ekf, True),
                baz=rms(ba.points, True), floor3d=rms(P_ray),
                ba_rot_max=float(rotation_angle_deg(R_true, ba.rotation).max()),
@@ -262,7 +277,8 @@ def main(argv=None) -> int:
     print(f"{'Δn':>3} {'model':>13} {'seed':>4} {'conv':>4} {'α err%':>6} {'resid%':>6} "
           f"{'rot max':>7} {'rot rms':>7} {'t max%':>6} {'EKF 3D':>6} {'BA 3D':>6} "
           f"{'ratio':>5} {'EKF z':>6} {'BA z':>6} {'ratio':>5} {'att med':>7} {'att p90':>7}"
-          f" {'BA rot':>6} {'PnP rot':>7} {'floor':>5}  status")
+          f" {'BA rot':>6} {'PnP rot':>7} {'floor':>5} {'S rot':>5} {'S rms':>5} {'S t%':>5}"
+          f" {'S 3D':>5} {'ratio':>5}  status")
     rows = {}
     for dn in (float(v) for v in args.noise.split(",")):
         seqs = [synthesize_head_sequence(
@@ -280,7 +296,9 @@ def main(argv=None) -> int:
                       f"{r['ekf3d']:6.2f} {r['ba3d']:6.2f} {_ratio(r['ekf3d'], r['ba3d'])} "
                       f"{r['ekfz']:6.2f} {r['baz']:6.2f} {_ratio(r['ekfz'], r['baz'])} "
                       f"{r['att_med']:7.2f} {r['att_p90']:7.2f} {r['ba_rot_max']:6.2f} "
-                      f"{r['pnp_rot_max']:7.2f} {r['floor3d']:5.2f}  {r['status']}", flush=True)
+                      f"{r['pnp_rot_max']:7.2f} {r['floor3d']:5.2f} {r['sm_rot_max']:5.2f} "
+                      f"{r['sm_rot_rms']:5.2f} {100 * r['sm_trans_max']:5.2f} {r['sm3d']:5.2f} "
+                      f"{_ratio(r['sm3d'], r['ba3d'])}  {r['status']}", flush=True)
     print()
     ok = True
 
@@ -316,6 +334,16 @@ def main(argv=None) -> int:
             verdict("Δn=3 the same in depth only, worst seed",
                     float(np.max([r["ekfz"] / r["baz"] for r in r3])), 1.5, ".2f", "x",
                     judged=False)
+        if r3:
+            print("  (extra, --smooth) Δn=3 the batch smoothing of this track: rotation error "
+                  f"every frame {max(r['sm_rot_max'] for r in r3):.2f} deg, RMS "
+                  f"{max(r['sm_rot_rms'] for r in r3):.2f} deg, head centre "
+                  f"{max(100 * r['sm_trans_max'] for r in r3):.2f} %, 3-D structure "
+                  f"{max(r['sm3d'] / r['ba3d'] for r in r3):.2f}x the bundle adjustment's "
+                  "(worst seed)")
+        if r0:
+            print("  (extra, --smooth) Δn=0 the same: rotation error every frame "
+                  f"{max(r['sm_rot_max'] for r in r0):.2f} deg")
         if r3 and model in ("identity", "velocity"):
             print("  (reference) Δn=3 worst-frame rotation error of the bundle adjustment: "
                   f"{np.nanmax([r['ba_rot_max'] for r in r3]):.2f} deg; of cv2.solvePnP "
