@@ -96,6 +96,7 @@ experiments: $(STAMP)
 	$(PY) experiments/snake_accuracy.py
 	$(PY) experiments/snake_sequence.py
 	-$(PY) experiments/head_ekf_accuracy.py
+	$(PY) experiments/head_ekf_causal.py
 	-$(PY) experiments/acquisition_accuracy.py
 	-$(PY) experiments/acquisition_tracking.py
 

@@ -336,14 +336,14 @@ def main(argv=None) -> int:
                     judged=False)
         if r3:
             print("  (extra, --smooth) Δn=3 the batch smoothing of this track: rotation error "
-                  f"every frame {max(r['sm_rot_max'] for r in r3):.2f} deg, RMS "
-                  f"{max(r['sm_rot_rms'] for r in r3):.2f} deg, head centre "
-                  f"{max(100 * r['sm_trans_max'] for r in r3):.2f} %, 3-D structure "
-                  f"{max(r['sm3d'] / r['ba3d'] for r in r3):.2f}x the bundle adjustment's "
-                  "(worst seed)")
+                  f"every frame {np.nanmax([r['sm_rot_max'] for r in r3]):.2f} deg, RMS "
+                  f"{np.nanmax([r['sm_rot_rms'] for r in r3]):.2f} deg, head centre "
+                  f"{np.nanmax([100 * r['sm_trans_max'] for r in r3]):.2f} %, 3-D structure "
+                  f"{np.nanmax([r['sm3d'] / r['ba3d'] for r in r3]):.2f}x the bundle "
+                  "adjustment's (worst seed; a diverged filter is not smoothed)")
         if r0:
             print("  (extra, --smooth) Δn=0 the same: rotation error every frame "
-                  f"{max(r['sm_rot_max'] for r in r0):.2f} deg")
+                  f"{np.nanmax([r['sm_rot_max'] for r in r0]):.2f} deg")
         if r3 and model in ("identity", "velocity"):
             print("  (reference) Δn=3 worst-frame rotation error of the bundle adjustment: "
                   f"{np.nanmax([r['ba_rot_max'] for r in r3]):.2f} deg; of cv2.solvePnP "

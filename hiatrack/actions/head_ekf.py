@@ -211,15 +211,19 @@ def run_head_ekf(tracks_path: str | Path, output: str | Path, geometry: ImageGeo
 def smooth_result(uv, result, config, smooth_config):
     """The batch smoothing of a filtered track (:func:`hiatrack.sfm.smooth.
     smooth_track` started from it), or ``None`` with the reason when the
-    filter diverged. Returns ``(SmoothResult or None, message)``."""
+    filter diverged or the tracks cannot be smoothed (the filter's result is
+    still written). Returns ``(SmoothResult or None, message)``."""
     from hiatrack.sfm.smooth import smooth_track
 
     if result.diverged:
         return None, "not smoothed: the filter diverged"
     # the filter's focal length (its own estimate with --estimate-focal)
     focal_px = 1.0 / float(result.beta[np.flatnonzero(np.isfinite(result.beta))[-1]])
-    smoothed = smooth_track(uv, focal_px, config.fixed_feature, result.rotation,
-                            result.translation, result.points_head, smooth_config)
+    try:
+        smoothed = smooth_track(uv, focal_px, config.fixed_feature, result.rotation,
+                                result.translation, result.points_head, smooth_config)
+    except HiatrackError as exc:
+        return None, f"not {str(exc).replace('smoothing: ', 'smoothed: ', 1)}"
     state = "converged" if smoothed.success else "stopped before converging"
     message = (f"smoothed ({state}): {int(smoothed.refined.sum())} features refined, "
                f"reprojection RMS {smoothed.rms_px:.2f} px")

@@ -173,3 +173,7 @@ def test_action_skips_a_diverged_filter():
     smoothed, message = smooth_result(uv, dataclasses.replace(res, status=status), config,
                                       SmoothConfig())
     assert smoothed is None and message == "not smoothed: the filter diverged"
+    two_frames = dataclasses.replace(res, status=res.status[:2], rotation=res.rotation[:2],
+                                     translation=res.translation[:2], beta=res.beta[:2])
+    smoothed, message = smooth_result(uv[:2], two_frames, config, SmoothConfig())
+    assert smoothed is None and message == "not smoothed: needs at least 3 frames, got 2"
