@@ -168,8 +168,9 @@ def smooth_track(uv: np.ndarray, focal_px: float, fixed_feature: int, rotation0:
     Raises
     ------
     HiatrackError
-        When the start holds non-finite poses (a diverged filter), the
-        fixed feature is not refined or fewer than 3 features are.
+        When the start holds non-finite poses (a diverged filter) or puts
+        a feature at or behind the camera, the fixed feature is not
+        refined or fewer than 3 features are.
     """
     from scipy.optimize import least_squares
     from scipy.sparse import coo_matrix
@@ -235,11 +236,11 @@ def smooth_track(uv: np.ndarray, focal_px: float, fixed_feature: int, rotation0:
     # and its point; a prior triple on the poses of three frames in a row
     rows, cols = [], []
     r_pair = 2 * np.arange(len(z))
+    later = fidx > 0
     for d in range(2):
         for j in range(6):
-            keep = fidx > 0
-            rows.append(r_pair[keep] + d)
-            cols.append(6 * (fidx[keep] - 1) + j)
+            rows.append(r_pair[later] + d)
+            cols.append(6 * (fidx[later] - 1) + j)
         for j in range(3):
             keep = widths[pidx] > j
             rows.append(r_pair[keep] + d)
@@ -251,11 +252,11 @@ def smooth_track(uv: np.ndarray, focal_px: float, fixed_feature: int, rotation0:
         for offset in range(3):
             frame = step + offset
             keep = frame > 0
-            r = n_reproj + 3 * (block * n_step + step[keep])
-            c = 6 * (frame[keep] - 1)
-            rows.append((r[:, None, None] + np.arange(3)[None, :, None]
+            first_row = n_reproj + 3 * (block * n_step + step[keep])
+            first_col = 6 * (frame[keep] - 1)
+            rows.append((first_row[:, None, None] + np.arange(3)[None, :, None]
                          + np.zeros(6, np.intp)[None, None, :]).ravel())
-            cols.append((c[:, None, None] + np.zeros(3, np.intp)[None, :, None]
+            cols.append((first_col[:, None, None] + np.zeros(3, np.intp)[None, :, None]
                          + np.arange(6)[None, None, :]).ravel())
     rows, cols = np.concatenate(rows), np.concatenate(cols)
     n_res = n_reproj + 6 * n_step
@@ -270,6 +271,12 @@ def smooth_track(uv: np.ndarray, focal_px: float, fixed_feature: int, rotation0:
     free0 = np.concatenate([P0[:fixed_col].ravel(), P0[fixed_col, :2],
                             P0[fixed_col + 1:].ravel()])
     p0[n_pose:] = free0
+    rv_start, c_start, P_start = unpack(p0)
+    depth = (Rotation.from_rotvec(rv_start[fidx]).apply(P_start[pidx]) + c_start[fidx])[:, 2]
+    if not np.all(depth > 0):
+        k = int(fidx[np.flatnonzero(~(depth > 0))[0]])
+        raise HiatrackError(f"smoothing: the start puts a feature at or behind the camera "
+                            f"(track row {k})")
     sol = least_squares(residuals, p0, jac_sparsity=sparsity, method="trf", x_scale="jac",
                         max_nfev=config.max_nfev)
     rv, c, P = unpack(sol.x)

@@ -145,6 +145,10 @@ def test_bad_input():
     q[4] = np.nan
     with pytest.raises(HiatrackError, match="diverged"):
         smooth_track(*args, q, res.translation, res.points_head)
+    behind = res.translation.copy()
+    behind[3, 2] = -behind[3, 2]
+    with pytest.raises(HiatrackError, match="behind the camera"):
+        smooth_track(*args, res.rotation, behind, res.points_head)
     with pytest.raises(HiatrackError, match="do not match"):
         smooth_track(*args, res.rotation[:-1], res.translation, res.points_head)
     only_two = np.where(np.arange(len(uv))[:, None, None] < 2, uv, np.nan)
