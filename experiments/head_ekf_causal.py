@@ -48,7 +48,7 @@ def _fit(uv, focal_px, centre, fixed, z_fixed, rv0, c0, P0, P_prior, P_std, sigm
     from scipy.sparse import coo_matrix
     from scipy.spatial.transform import Rotation
 
-    from hiatrack.sfm.smooth import motion_prior_residuals
+    from hiatrack.sfm.smooth import motion_prior_residuals, motion_prior_sparsity
 
     T, N = uv.shape[:2]
     fidx, pidx = np.nonzero(np.all(np.isfinite(uv), axis=2))
@@ -93,19 +93,10 @@ def _fit(uv, focal_px, centre, fixed, z_fixed, rv0, c0, P0, P_prior, P_std, sigm
     rows.append(base + np.repeat(np.arange(6), 6))
     cols.append(np.tile(np.arange(6), 6))
     base += 6
-    n_step = max(T - 2, 0)
-    for block in range(2):
-        for offset in range(3):
-            k = np.arange(n_step)
-            frame = k + offset
-            keep = frame > 0
-            rr = base + 3 * (block * n_step + k[keep])
-            cc = 6 * (frame[keep] - 1)
-            rows.append((rr[:, None, None] + np.arange(3)[None, :, None]
-                         + np.zeros((1, 1, 6), np.intp)).ravel())
-            cols.append((cc[:, None, None] + np.zeros((1, 3, 1), np.intp)
-                         + np.arange(6)[None, None, :]).ravel())
-    n_res = base + 6 * n_step
+    motion_rows, motion_cols = motion_prior_sparsity(T, base)
+    rows.append(motion_rows)
+    cols.append(motion_cols)
+    n_res = base + 6 * max(T - 2, 0)
     rows, cols = np.concatenate(rows), np.concatenate(cols)
     sparsity = coo_matrix((np.ones(len(rows), np.int8), (rows, cols)),
                           shape=(n_res, n_pose + 3 * N)).tocsr()

@@ -140,6 +140,33 @@ def motion_prior_residuals(rotvecs: np.ndarray, centres: np.ndarray, sigma_rotat
                      (c[2:] - 2.0 * c[1:-1] + c[:-2]) / sigma_translation_mm])
 
 
+def motion_prior_sparsity(n_frames: int, first_row: int):
+    """Jacobian pattern of :func:`motion_prior_residuals` (raveled) when
+    the parameters start with 6 per frame (rotation vector, centre) for
+    frames 1..T-1 (frame 0 held).
+
+    Returns
+    -------
+    rows, cols : (K,) intp
+        The nonzero entries, rows offset by ``first_row`` (whole poses are
+        marked: a conservative pattern).
+    """
+    n_step = max(n_frames - 2, 0)
+    step = np.arange(n_step)
+    rows, cols = [np.zeros(0, np.intp)], [np.zeros(0, np.intp)]
+    for block in range(2):
+        for offset in range(3):
+            frame = step + offset
+            keep = frame > 0
+            row0 = first_row + 3 * (block * n_step + step[keep])
+            col0 = 6 * (frame[keep] - 1)
+            rows.append((row0[:, None, None] + np.arange(3)[None, :, None]
+                         + np.zeros((1, 1, 6), np.intp)).ravel())
+            cols.append((col0[:, None, None] + np.zeros((1, 3, 1), np.intp)
+                         + np.arange(6)[None, None, :]).ravel())
+    return np.concatenate(rows), np.concatenate(cols)
+
+
 def smooth_track(uv: np.ndarray, focal_px: float, fixed_feature: int, rotation0: np.ndarray,
                  translation0: np.ndarray, points_head0: np.ndarray,
                  config: SmoothConfig = SmoothConfig()) -> SmoothResult:
@@ -246,20 +273,9 @@ def smooth_track(uv: np.ndarray, focal_px: float, fixed_feature: int, rotation0:
             rows.append(r_pair[keep] + d)
             cols.append(point_col[pidx[keep]] + j)
     n_reproj = 2 * len(z)
-    n_step = T - 2
-    step = np.arange(n_step)
-    for block in range(2):
-        for offset in range(3):
-            frame = step + offset
-            keep = frame > 0
-            first_row = n_reproj + 3 * (block * n_step + step[keep])
-            first_col = 6 * (frame[keep] - 1)
-            rows.append((first_row[:, None, None] + np.arange(3)[None, :, None]
-                         + np.zeros(6, np.intp)[None, None, :]).ravel())
-            cols.append((first_col[:, None, None] + np.zeros(3, np.intp)[None, :, None]
-                         + np.arange(6)[None, None, :]).ravel())
-    rows, cols = np.concatenate(rows), np.concatenate(cols)
-    n_res = n_reproj + 6 * n_step
+    prior_rows, prior_cols = motion_prior_sparsity(T, n_reproj)
+    rows, cols = np.concatenate([*rows, prior_rows]), np.concatenate([*cols, prior_cols])
+    n_res = n_reproj + 6 * (T - 2)
     sparsity = coo_matrix((np.ones(len(rows), np.int8), (rows, cols)),
                           shape=(n_res, n_params)).tocsr()
     sparsity.data[:] = 1

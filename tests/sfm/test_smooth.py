@@ -181,3 +181,26 @@ def test_action_skips_a_diverged_filter():
                                      translation=res.translation[:2], beta=res.beta[:2])
     smoothed, message = smooth_result(uv[:2], two_frames, config, SmoothConfig())
     assert smoothed is None and message == "not smoothed: needs at least 3 frames, got 2"
+
+
+def test_motion_prior_sparsity_covers_the_numeric_jacobian():
+    """Every nonzero of the prior's finite-difference Jacobian lies in the
+    pattern (frame 0 held, 6 parameters a frame after it)."""
+    from hiatrack.sfm.smooth import motion_prior_sparsity
+
+    rng = np.random.default_rng(6)
+    T = 6
+    rv, c = rng.normal(0, 0.3, (T, 3)), rng.normal(0, 20, (T, 3))
+
+    def f(p):
+        rvs = np.vstack([rv[:1], p.reshape(T - 1, 6)[:, :3]])
+        cs = np.vstack([c[:1], p.reshape(T - 1, 6)[:, 3:]])
+        return motion_prior_residuals(rvs, cs, 0.3, 0.5).ravel()
+
+    p0 = np.column_stack([rv[1:], c[1:]]).ravel()
+    J = np.array([(f(p0 + 1e-6 * e) - f(p0 - 1e-6 * e)) / 2e-6 for e in np.eye(len(p0))]).T
+    rows, cols = motion_prior_sparsity(T, 0)
+    mask = np.zeros(J.shape, bool)
+    mask[rows, cols] = True
+    assert J.shape == (6 * (T - 2), 6 * (T - 1))
+    assert np.all(np.abs(J[~mask]) < 1e-6) and np.abs(J[mask]).max() > 1.0
