@@ -1,18 +1,27 @@
-"""What a causal estimate of the head's rotation can do at all on the
+"""A causal re-solve of the head's motion, beside the EKF, on the accuracy
 experiment's sequence (``make experiments``; issue 9, docs/head_ekf.md).
 
 At every frame k, the maximum a posteriori poses and structure of frames
 0..k are re-solved from scratch (``scipy.optimize.least_squares``, warm
 started from frame k-1's solution with a constant-velocity extrapolation),
 and frame k's rotation is kept: the estimate of a filter that keeps no
-linearization from earlier frames, the best a recursive filter with the
-same priors could approach. The cost:
+linearization from earlier frames, the most probable poses given the
+frames so far. It is not a bound on a filter's error: in this valley of
+rotation against relief the most probable estimate is not the most
+accurate one, and the EKF errs less than this re-solve in the first 20
+frames. The cost:
 
-* the reprojection errors over σ_px = Δn/√3 (the noise's true std);
-* the constant-velocity prior of ``hiatrack.sfm.smooth``
-  (``--sigma-accel`` deg/frame², twice that in mm/frame²);
-* the first interframe step's prior, mean 0, std ``--init-velocity-std``
-  (deg and mm per frame), the filter's initial velocity;
+* the reprojection errors over ``--sigma-px`` (default Δn/√3, the noise's
+  true std);
+* the motion prior, ``--prior``:
+
+  - ``constant-velocity`` (default): the prior of ``hiatrack.sfm.smooth``
+    (``--sigma-accel`` deg/frame², twice that in mm/frame²), and the
+    first interframe step's prior, mean 0, std ``--init-velocity-std``
+    (deg and mm per frame), the filter's initial velocity;
+  - ``random-walk``: the identity EKF's own, every interframe step with
+    mean 0 and std ``--sigma-rotation`` deg and ``--sigma-translation`` mm
+    (the rotation centre's step);
 * the structure prior of the filter: each first-frame feature's depth at
   the experiment's initial depth (1250 mm, the ear features 1300 mm, the
   fixed eye corner its true depth) with std ``--depth-std``, or at its
@@ -22,10 +31,17 @@ same priors could approach. The cost:
 
 The sequence, start frame, fixed feature and gauge are those of
 ``experiments/head_ekf_accuracy.py``. Prints, per seed, the worst frame's
-rotation error and where it falls, and the RMS. About 15 s per seed.
+rotation error and where it falls, the RMS, and the worst frame before and
+after frame 20 after the start, beside the identity EKF's (the accuracy
+experiment's default settings) on the same tracks. About 15-30 s per seed.
 
 Usage: python experiments/head_ekf_causal.py [--seeds N] [--depth-std MM]
            [--init-velocity-std DEG] [--sigma-accel DEG] [--true-depths]
+           [--prior random-walk [--sigma-rotation DEG] [--sigma-translation MM]]
+           [--sigma-px PX]
+
+The identity EKF's priors (docs/head_ekf.md): ``--prior random-walk
+--sigma-px 2 --depth-std 100``.
 """
 
 from __future__ import annotations
@@ -37,13 +53,20 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
-FIXED = "l_eye_outer"
-EAR_FEATURES = ("mark_ear_r", "mark_ear_l")
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from head_ekf_accuracy import EAR_FEATURES, FIXED, MODELS  # noqa: E402
+
+#: Frames after the start that the printout tells apart (the turn's start,
+#: where the tracks cannot yet tell rotation from relief).
+EARLY_FRAMES = 20
 
 
 def _fit(uv, focal_px, centre, fixed, z_fixed, rv0, c0, P0, P_prior, P_std, sigma_px,
-         sigma_accel, init_velocity_std):
-    """MAP of frames 0..K-1 (frame 0 held); returns (rotvecs, centres, points)."""
+         sigma_accel, init_velocity_std, random_walk=None):
+    """MAP of frames 0..K-1 (frame 0 held); returns (rotvecs, centres, points).
+
+    ``random_walk = (deg, mm)``: the random-walk prior on every step instead
+    of the constant-velocity one."""
     from scipy.optimize import least_squares
     from scipy.sparse import coo_matrix
     from scipy.spatial.transform import Rotation
@@ -68,6 +91,11 @@ def _fit(uv, focal_px, centre, fixed, z_fixed, rv0, c0, P0, P_prior, P_std, sigm
         x = Rotation.from_rotvec(rv[fidx]).apply(P[pidx]) + c[fidx]
         parts = [((focal_px * x[:, :2] / x[:, 2:3] - z) / sigma_px).ravel(),
                  ((P[prior_rows] - P_prior[prior_rows]) / P_std[prior_rows]).ravel()]
+        if random_walk is not None:
+            steps = (Rotation.from_rotvec(rv[1:]) * Rotation.from_rotvec(rv[:-1]).inv())
+            parts.append(np.column_stack([np.degrees(steps.as_rotvec()) / random_walk[0],
+                                          (c[1:] - c[:-1]) / random_walk[1]]).ravel())
+            return np.concatenate(parts)
         step = (Rotation.from_rotvec(rv[1]) * Rotation.from_rotvec(rv[0]).inv()).as_rotvec()
         parts.append(np.concatenate([np.degrees(step), c[1] - c[0]]) / init_velocity_std)
         if T >= 3:
@@ -90,13 +118,22 @@ def _fit(uv, focal_px, centre, fixed, z_fixed, rv0, c0, P0, P_prior, P_std, sigm
         rows.append(base + 3 * i + np.arange(3))
         cols.append(n_pose + 3 * row + np.arange(3))
     base += 3 * len(prior_rows)
-    rows.append(base + np.repeat(np.arange(6), 6))
-    cols.append(np.tile(np.arange(6), 6))
-    base += 6
-    motion_rows, motion_cols = motion_prior_sparsity(T, base)
-    rows.append(motion_rows)
-    cols.append(motion_cols)
-    n_res = base + 6 * max(T - 2, 0)
+    if random_walk is not None:
+        # step k (rows base + 6 (k - 1) ..) depends on poses k - 1 and k
+        for k in range(1, T):
+            for frame in (k - 1, k):
+                if frame > 0:
+                    rows.append(base + 6 * (k - 1) + np.repeat(np.arange(6), 6))
+                    cols.append(6 * (frame - 1) + np.tile(np.arange(6), 6))
+        n_res = base + 6 * (T - 1)
+    else:
+        rows.append(base + np.repeat(np.arange(6), 6))
+        cols.append(np.tile(np.arange(6), 6))
+        base += 6
+        motion_rows, motion_cols = motion_prior_sparsity(T, base)
+        rows.append(motion_rows)
+        cols.append(motion_cols)
+        n_res = base + 6 * max(T - 2, 0)
     rows, cols = np.concatenate(rows), np.concatenate(cols)
     sparsity = coo_matrix((np.ones(len(rows), np.int8), (rows, cols)),
                           shape=(n_res, n_pose + 3 * N)).tocsr()
@@ -108,7 +145,7 @@ def _fit(uv, focal_px, centre, fixed, z_fixed, rv0, c0, P0, P_prior, P_std, sigm
 
 
 def causal_errors(seq, start, sigma_px, depth_std, init_velocity_std, sigma_accel,
-                  true_depths=False):
+                  true_depths=False, random_walk=None):
     """(T,) rotation error (degrees) of the causal re-solve at each frame."""
     from scipy.spatial.transform import Rotation
 
@@ -155,11 +192,30 @@ def causal_errors(seq, start, sigma_px, depth_std, init_velocity_std, sigma_acce
         have = np.flatnonzero(np.isfinite(P[:, 0]))
         rv, c, P_have = _fit(uv[:k + 1][:, have], f, centre, int(np.flatnonzero(have == fixed)[0]),
                              P[fixed, 2], rv, c, P[have], P_prior[have], P_std[have], sigma_px,
-                             sigma_accel, init_velocity_std)
+                             sigma_accel, init_velocity_std, random_walk)
         P[have] = P_have
         errors[k] = rotation_angle_deg(R_true[k][None],
                                        Rotation.from_rotvec(rv[k]).as_matrix()[None])[0]
     return errors
+
+
+def ekf_errors(seq, start):
+    """(T,) rotation error (degrees) of the identity EKF with the settings
+    of ``experiments/head_ekf_accuracy.py`` on the same tracks."""
+    from hiatrack.geometry import rotation_angle_deg
+    from hiatrack.sfm.ekf import EkfConfig, run_filter
+
+    spec = seq.spec
+    names = list(seq.feature_names)
+    fixed = names.index(FIXED)
+    cfg = EkfConfig(focal_px=spec.focal_px, fixed_feature=fixed,
+                    fixed_depth_mm=float(seq.depth()[start][fixed]), init_depth_mm=1250.0,
+                    feature_depths_mm=tuple((names.index(n), 1300.0) for n in EAR_FEATURES),
+                    centre_depth_mm=1300.0, **MODELS["identity"])
+    res = run_filter(seq.uv[start:] - spec.principal_point, np.arange(start, seq.n_frames), cfg)
+    R_true = seq.rotation[start:] @ seq.rotation[start].T
+    err = rotation_angle_deg(R_true, res.rotation_matrices())
+    return np.where(np.isfinite(res.beta), err, 180.0)
 
 
 def main(argv=None) -> int:
@@ -173,6 +229,14 @@ def main(argv=None) -> int:
                     help="constant-velocity prior, deg/frame^2 (twice that in mm)")
     ap.add_argument("--true-depths", action="store_true",
                     help="centre the structure prior on the true depths")
+    ap.add_argument("--prior", choices=("constant-velocity", "random-walk"),
+                    default="constant-velocity", help="motion prior")
+    ap.add_argument("--sigma-rotation", type=float, default=1.0,
+                    help="random-walk prior: std of a step, deg per frame")
+    ap.add_argument("--sigma-translation", type=float, default=1.0,
+                    help="random-walk prior: std of the centre's step, mm per frame")
+    ap.add_argument("--sigma-px", type=float, default=None,
+                    help="measurement std, px (default Δn/sqrt(3), the noise's)")
     args = ap.parse_args(argv)
     sys.path.insert(0, str(ROOT))
     import dataclasses
@@ -180,19 +244,29 @@ def main(argv=None) -> int:
     from hiatrack.synth.head import HeadSequenceSpec, synthesize_head_sequence
 
     spec = HeadSequenceSpec(focal_px=1700.0, frames=91, noise_px=args.noise)
-    sigma_px = max(args.noise, 0.3) / np.sqrt(3.0)
-    print(f"causal re-solve, Δn {args.noise:g}, depth std {args.depth_std:g} mm"
-          f"{' (true depths)' if args.true_depths else ''}, initial velocity std "
-          f"{args.init_velocity_std:g}, acceleration std {args.sigma_accel:g} deg/frame^2")
+    sigma_px = args.sigma_px or max(args.noise, 0.3) / np.sqrt(3.0)
+    random_walk = (args.sigma_rotation, args.sigma_translation) \
+        if args.prior == "random-walk" else None
+    motion = (f"random-walk prior {args.sigma_rotation:g} deg, {args.sigma_translation:g} mm "
+              "per frame" if random_walk else
+              f"initial velocity std {args.init_velocity_std:g}, acceleration std "
+              f"{args.sigma_accel:g} deg/frame^2")
+    print(f"causal re-solve, Δn {args.noise:g}, σ_px {sigma_px:.2f}, depth std "
+          f"{args.depth_std:g} mm{' (true depths)' if args.true_depths else ''}, {motion}")
     worst = []
     for seed in range(args.seeds):
         seq = synthesize_head_sequence(dataclasses.replace(spec), np.random.default_rng(seed),
                                        outlines=False)
         err = causal_errors(seq, seq.frontal_frame, sigma_px, args.depth_std,
-                            args.init_velocity_std, args.sigma_accel, args.true_depths)
+                            args.init_velocity_std, args.sigma_accel, args.true_depths,
+                            random_walk)
+        ekf = ekf_errors(seq, seq.frontal_frame)
         worst.append(err.max())
+        e = EARLY_FRAMES
         print(f"seed {seed}: rotation error worst frame {err.max():6.2f} deg (frame "
-              f"{int(err.argmax())} after the start), RMS {np.sqrt(np.mean(err ** 2)):5.2f} deg",
+              f"{int(err.argmax())} after the start), RMS {np.sqrt(np.mean(err ** 2)):5.2f} deg; "
+              f"worst in frames 0-{e - 1} / {e}-: {err[:e].max():.2f} / {err[e:].max():.2f} "
+              f"deg, the identity EKF's {ekf[:e].max():.2f} / {ekf[e:].max():.2f} deg",
               flush=True)
     print(f"worst frame over seeds: {min(worst):.2f}-{max(worst):.2f} deg "
           f"(the issue's target: < 3)")
