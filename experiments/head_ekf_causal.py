@@ -32,13 +32,14 @@ frames. The cost:
 The sequence, start frame, fixed feature and gauge are those of
 ``experiments/head_ekf_accuracy.py``. Prints, per seed, the worst frame's
 rotation error and where it falls, the RMS, and the worst frame before and
-after frame 20 after the start, beside the identity EKF's (the accuracy
-experiment's default settings) on the same tracks. About 15-30 s per seed.
+after frame 20 after the start, beside the EKF's on the same tracks
+(``--ekf-model``, default ``identity``, with the accuracy experiment's
+settings). About 15-30 s per seed.
 
 Usage: python experiments/head_ekf_causal.py [--seeds N] [--depth-std MM]
            [--init-velocity-std DEG] [--sigma-accel DEG] [--true-depths]
            [--prior random-walk [--sigma-rotation DEG] [--sigma-translation MM]]
-           [--sigma-px PX]
+           [--sigma-px PX] [--ekf-model identity|velocity|identity-rays|velocity-rays]
 
 The identity EKF's priors (docs/head_ekf.md): ``--prior random-walk
 --sigma-px 2 --depth-std 100``.
@@ -199,9 +200,9 @@ def causal_errors(seq, start, sigma_px, depth_std, init_velocity_std, sigma_acce
     return errors
 
 
-def ekf_errors(seq, start):
-    """(T,) rotation error (degrees) of the identity EKF with the settings
-    of ``experiments/head_ekf_accuracy.py`` on the same tracks."""
+def ekf_errors(seq, start, model="identity"):
+    """(T,) rotation error (degrees) of the EKF with ``model``'s settings of
+    ``experiments/head_ekf_accuracy.py`` on the same tracks."""
     from hiatrack.geometry import rotation_angle_deg
     from hiatrack.sfm.ekf import EkfConfig, run_filter
 
@@ -211,7 +212,7 @@ def ekf_errors(seq, start):
     cfg = EkfConfig(focal_px=spec.focal_px, fixed_feature=fixed,
                     fixed_depth_mm=float(seq.depth()[start][fixed]), init_depth_mm=1250.0,
                     feature_depths_mm=tuple((names.index(n), 1300.0) for n in EAR_FEATURES),
-                    centre_depth_mm=1300.0, **MODELS["identity"])
+                    centre_depth_mm=1300.0, **MODELS[model])
     res = run_filter(seq.uv[start:] - spec.principal_point, np.arange(start, seq.n_frames), cfg)
     R_true = seq.rotation[start:] @ seq.rotation[start].T
     err = rotation_angle_deg(R_true, res.rotation_matrices())
@@ -235,6 +236,8 @@ def main(argv=None) -> int:
                     help="random-walk prior: std of a step, deg per frame")
     ap.add_argument("--sigma-translation", type=float, default=1.0,
                     help="random-walk prior: std of the centre's step, mm per frame")
+    ap.add_argument("--ekf-model", choices=tuple(MODELS), default="identity",
+                    help="the EKF printed beside the re-solve (head_ekf_accuracy.py's settings)")
     ap.add_argument("--sigma-px", type=float, default=None,
                     help="measurement std, px (default Δn/sqrt(3), the noise's)")
     args = ap.parse_args(argv)
@@ -260,13 +263,13 @@ def main(argv=None) -> int:
         err = causal_errors(seq, seq.frontal_frame, sigma_px, args.depth_std,
                             args.init_velocity_std, args.sigma_accel, args.true_depths,
                             random_walk)
-        ekf = ekf_errors(seq, seq.frontal_frame)
+        ekf = ekf_errors(seq, seq.frontal_frame, args.ekf_model)
         worst.append(err.max())
         e = EARLY_FRAMES
         print(f"seed {seed}: rotation error worst frame {err.max():6.2f} deg (frame "
               f"{int(err.argmax())} after the start), RMS {np.sqrt(np.mean(err ** 2)):5.2f} deg; "
               f"worst in frames 0-{e - 1} / {e}-: {err[:e].max():.2f} / {err[e:].max():.2f} "
-              f"deg, the identity EKF's {ekf[:e].max():.2f} / {ekf[e:].max():.2f} deg",
+              f"deg, the {args.ekf_model} EKF's {ekf[:e].max():.2f} / {ekf[e:].max():.2f} deg",
               flush=True)
     print(f"worst frame over seeds: {min(worst):.2f}-{max(worst):.2f} deg "
           f"(the issue's target: < 3)")
