@@ -90,9 +90,27 @@ MODELS.update({f"{name}-rays": dict(settings, ray_offsets=True)
 DEFAULT_MODEL = "identity"
 FIXED = "l_eye_outer"
 EAR_FEATURES = ("mark_ear_r", "mark_ear_l")
+#: Initial depths (mm): every feature, the ear features, the rotation centre.
+INIT_DEPTH_MM, EAR_DEPTH_MM, CENTRE_DEPTH_MM = 1250.0, 1300.0, 1300.0
 BA_EXACT_MM = 0.05
 #: Initial depth std (mm) of the reference run started from the true structure.
 TRUE_DEPTH_STD_MM = 2.0
+
+
+def experiment_config(seq, start, settings):
+    """The filter's :class:`~hiatrack.sfm.ekf.EkfConfig` on ``seq`` from frame
+    ``start``: the fixed feature at its true depth, the initial depths
+    above, and one model's ``settings`` (:data:`MODELS`)."""
+    from hiatrack.sfm.ekf import EkfConfig
+
+    names = list(seq.feature_names)
+    fixed = names.index(FIXED)
+    return EkfConfig(focal_px=seq.spec.focal_px, fixed_feature=fixed,
+                     fixed_depth_mm=float(seq.depth()[start][fixed]),
+                     init_depth_mm=INIT_DEPTH_MM,
+                     feature_depths_mm=tuple((names.index(n), EAR_DEPTH_MM)
+                                             for n in EAR_FEATURES),
+                     centre_depth_mm=CENTRE_DEPTH_MM, **settings)
 
 
 def attachment_accuracy(seq, start, res):
@@ -154,7 +172,7 @@ def pnp_rotation_max(seq, start, min_features=6):
 def evaluate(seq, start, settings, attach=True):
     from hiatrack.geometry import rotation_angle_deg
     from hiatrack.sfm.bundle import bundle_adjust
-    from hiatrack.sfm.ekf import EkfConfig, run_filter
+    from hiatrack.sfm.ekf import run_filter
     from hiatrack.sfm.smooth import SmoothConfig, smooth_track
 
     spec = seq.spec
@@ -163,10 +181,7 @@ def evaluate(seq, start, settings, attach=True):
     depth_true = seq.depth()[start]
     names = list(seq.feature_names)
     fixed = names.index(FIXED)
-    cfg = EkfConfig(focal_px=spec.focal_px, fixed_feature=fixed,
-                    fixed_depth_mm=float(depth_true[fixed]), init_depth_mm=1250.0,
-                    feature_depths_mm=tuple((names.index(n), 1300.0) for n in EAR_FEATURES),
-                    centre_depth_mm=1300.0, **settings)
+    cfg = experiment_config(seq, start, settings)
     res = run_filter(uv - pp, np.arange(start, seq.n_frames), cfg)
     # Reference: the same filter started from the true structure (the
     # features seen in the first frame at their true depths, std

@@ -55,7 +55,15 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from head_ekf_accuracy import EAR_FEATURES, FIXED, MODELS  # noqa: E402
+from head_ekf_accuracy import (  # noqa: E402
+    CENTRE_DEPTH_MM,
+    EAR_DEPTH_MM,
+    EAR_FEATURES,
+    FIXED,
+    INIT_DEPTH_MM,
+    MODELS,
+    experiment_config,
+)
 
 #: Frames after the start that the printout tells apart (the turn's start,
 #: where the tracks cannot yet tell rotation from relief).
@@ -161,14 +169,15 @@ def causal_errors(seq, start, sigma_px, depth_std, init_velocity_std, sigma_acce
     depth_true = seq.depth()[start]
     R_true = seq.rotation[start:] @ seq.rotation[start].T
     seen0 = np.all(np.isfinite(uv[0]), axis=1)
-    depth = np.full(N, 1250.0)
+    depth = np.full(N, INIT_DEPTH_MM)
     for name in EAR_FEATURES:
-        depth[names.index(name)] = 1300.0
+        depth[names.index(name)] = EAR_DEPTH_MM
     depth[fixed] = depth_true[fixed]
     if true_depths:
         depth = depth_true.copy()
     mean_uv = np.mean(uv[0][seen0], axis=0)
-    centre = np.array([mean_uv[0] * 1300.0 / f, mean_uv[1] * 1300.0 / f, 1300.0])
+    cz = CENTRE_DEPTH_MM
+    centre = np.array([mean_uv[0] * cz / f, mean_uv[1] * cz / f, cz])
     P = np.full((N, 3), np.nan)
     P[seen0] = np.column_stack([uv[0][seen0] / f, np.ones(seen0.sum())]) \
         * depth[seen0, None] - centre
@@ -204,16 +213,10 @@ def ekf_errors(seq, start, model="identity"):
     """(T,) rotation error (degrees) of the EKF with ``model``'s settings of
     ``experiments/head_ekf_accuracy.py`` on the same tracks."""
     from hiatrack.geometry import rotation_angle_deg
-    from hiatrack.sfm.ekf import EkfConfig, run_filter
+    from hiatrack.sfm.ekf import run_filter
 
-    spec = seq.spec
-    names = list(seq.feature_names)
-    fixed = names.index(FIXED)
-    cfg = EkfConfig(focal_px=spec.focal_px, fixed_feature=fixed,
-                    fixed_depth_mm=float(seq.depth()[start][fixed]), init_depth_mm=1250.0,
-                    feature_depths_mm=tuple((names.index(n), 1300.0) for n in EAR_FEATURES),
-                    centre_depth_mm=1300.0, **MODELS[model])
-    res = run_filter(seq.uv[start:] - spec.principal_point, np.arange(start, seq.n_frames), cfg)
+    res = run_filter(seq.uv[start:] - seq.spec.principal_point,
+                     np.arange(start, seq.n_frames), experiment_config(seq, start, MODELS[model]))
     R_true = seq.rotation[start:] @ seq.rotation[start].T
     err = rotation_angle_deg(R_true, res.rotation_matrices())
     return np.where(np.isfinite(res.beta), err, 180.0)
