@@ -115,9 +115,21 @@ def head_ekf():
               help="Initial depth of the other features, mm [default: --depth].")
 @click.option("--feature-depth", "feature_depths", multiple=True, callback=_depths,
               metavar="ID=Z", help="Initial depth of one feature (repeatable).")
+@click.option("--init-model", type=click.Path(path_type=Path, dir_okay=False), metavar="MODEL",
+              help="Extension: a head model from 'head-ekf warp' fitted to the first "
+                   "frame; every first-frame feature whose ray meets it starts at the "
+                   "model's depth there (its relief relative to --fix-feature, which keeps "
+                   "--depth) with std --model-depth-std, and without --centre-depth the "
+                   "rotation centre lies at the model's centre. --feature-depth wins; "
+                   "features missing the model keep --init-depth. What it gains: "
+                   "docs/head_ekf.md.")
+@click.option("--model-depth-std", "model_depth_std_mm", type=_POSITIVE, default=20.0,
+              show_default=True, metavar="MM",
+              help="--init-model: initial std of the model's depths (the generic model's "
+                   "shape error).")
 @click.option("--centre-depth", "centre_depth_mm", type=_POSITIVE, metavar="Z",
-              help="Depth of the rotation centre (the head's centre) [default: "
-                   "--init-depth].")
+              help="Depth of the rotation centre (the head's centre) [default: the "
+                   "model's with --init-model, else --init-depth].")
 @click.option("-o", "--output", required=True, type=click.Path(path_type=Path, dir_okay=False),
               help="ekf.h5 to write (FORMATS.md, 'Feature tracks and head EKF').")
 @click.option("--plot", "plot_dir", type=click.Path(path_type=Path, file_okay=False),
@@ -194,7 +206,8 @@ def head_ekf():
               help="Frames with fewer measured features are predicted only.")
 @click.pass_context
 def filter_(ctx, tracks, calibration, camera_name, focal_px, size, fixed_feature, depth_mm,
-            init_depth_mm, feature_depths, centre_depth_mm, output, plot_dir, frames,
+            init_depth_mm, feature_depths, init_model, model_depth_std_mm, centre_depth_mm,
+            output, plot_dir, frames,
             estimate_focal, focal_std_rel, sigma_px, motion_model, sigma_translation_mm,
             sigma_rotation_deg, sigma_velocity_mm, sigma_angular_velocity_deg,
             velocity_std_mm, angular_velocity_std_deg, sigma_alpha_mm, sigma_beta_rel,
@@ -227,7 +240,8 @@ def filter_(ctx, tracks, calibration, camera_name, focal_px, size, fixed_feature
         smooth_config = SmoothConfig(sigma_rotation_deg=smooth_sigma_rotation_deg,
                                      sigma_translation_mm=smooth_sigma_translation_mm)
     options = HeadEkfOptions(frames=frames, plot_dir=plot_dir, progress=ctx.obj["progress"],
-                             command=ctx.obj["command"], smooth=smooth_config)
+                             command=ctx.obj["command"], smooth=smooth_config,
+                             init_model=init_model, model_depth_std_mm=model_depth_std_mm)
     outcome = run_head_ekf(tracks, output, geometry, fixed_feature, settings, feature_depths,
                            options)
     if not ctx.obj["quiet"]:
@@ -239,6 +253,9 @@ def filter_(ctx, tracks, calibration, camera_name, focal_px, size, fixed_feature
                 f"{np.nanmean(outcome.residual_px):.2f} px mean, "
                 f"{np.nanmax(outcome.residual_px[ok]) if ok.any() else float('nan'):.2f} px max")
         click.echo(line)
+        if outcome.model_features is not None:
+            click.echo(f"{outcome.output}: {outcome.model_features} feature(s) started at "
+                       f"the depths of {init_model}")
         if outcome.smoothed_message is not None:
             click.echo(f"{outcome.output}: {outcome.smoothed_message}")
         for path in outcome.plots:
@@ -259,7 +276,8 @@ def filter_(ctx, tracks, calibration, camera_name, focal_px, size, fixed_feature
 @click.option("--model", "model_path", type=click.Path(path_type=Path, dir_okay=False),
               help="Head model to warp [default: the generic model shipped with hiatrack].")
 @click.option("--frame", type=int, default=-1, show_default=True,
-              help="Frame number of the frontal view (attach poses the model there).")
+              help="Frame number of the frontal view (attach poses the model there; "
+                   "the filter's --init-model must start there).")
 @click.pass_context
 def warp(ctx, landmarks, calibration, camera_name, focal_px, size, depth_mm, output, image,
          mesh_path, model_path, frame):

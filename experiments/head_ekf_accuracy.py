@@ -20,7 +20,14 @@ Two motion models, each with its settings of ``hiatrack head-ekf``:
 
 and each of them again with the ray-offset extension (``identity-rays``,
 ``velocity-rays``: ``--ray-offsets``, each feature's first image position
-estimated too instead of taken as exact).
+estimated too instead of taken as exact). And each of those four started
+from the generic head model (``identity-model``, ..., ``velocity-rays-model``:
+``--init-model``, the extension of :mod:`hiatrack.head.prior`): the generic
+head warped to the exact frontal landmarks at Z0 = 1300 mm, every feature
+whose first-frame ray meets it at the model's depth relative to the fixed
+feature (std 20 mm; the ear features too), the rotation centre at the
+model's centre. ``--model-relief S`` scales the warped model's depths about
+its centre by S first: a flatter or deeper generic model.
 
 All: ``--sigma-px 2 --iterations 3``, rigid structure. Prints per noise
 level Δn, model and seed (every seed, none left out):
@@ -58,9 +65,9 @@ eq. 5.2's noisy rays cost); and eq. 5.2's floor for the structure.
 Noise-free tracks are the same for every seed: Δn = 0
 runs seed 0 only.
 
-Usage: python experiments/head_ekf_accuracy.py [--seeds N] [--noise 0,3]
-           [--focal F] [--models identity,velocity,identity-rays,velocity-rays]
-           [--no-attach]
+Usage: python experiments/head_ekf_accuracy.py [--seeds N] [--first-seed K] [--noise 0,3]
+           [--focal F] [--models identity,velocity,identity-rays,velocity-rays,...]
+           [--no-attach] [--model-relief S]
 """
 
 from __future__ import annotations
@@ -86,6 +93,12 @@ MODELS = {
 # the same with the ray-offset extension (``--ray-offsets``)
 MODELS.update({f"{name}-rays": dict(settings, ray_offsets=True)
                for name, settings in list(MODELS.items())})
+#: Initial std (mm) of the depths taken from the warped generic model
+#: (``--init-model``, its ``--model-depth-std`` default).
+MODEL_DEPTH_STD_MM = 20.0
+# each of them started from the warped generic model's depths (``--init-model``)
+MODELS.update({f"{name}-model": dict(settings, init_model=True)
+               for name, settings in list(MODELS.items())})
 #: The model whose acceptance lines set the exit status (the CLI default).
 DEFAULT_MODEL = "identity"
 FIXED = "l_eye_outer"
@@ -97,20 +110,59 @@ BA_EXACT_MM = 0.05
 TRUE_DEPTH_STD_MM = 2.0
 
 
+def warped_model(seq, relief=1.0):
+    """The generic head warped to the exact frontal landmarks of ``seq``
+    (``hiatrack head-ekf warp`` at Z0 = the head's distance): a
+    :class:`~hiatrack.head.shape.HeadMesh` in the frontal frame's camera
+    frame; ``relief`` scales its depths about Z0 (a flatter or deeper
+    generic model, for the sensitivity of ``--init-model``)."""
+    from hiatrack.head.shape import HeadMesh, generic_head_mesh
+    from hiatrack.head.warp import warp_to_frontal
+
+    spec = seq.spec
+    mesh = warp_to_frontal(generic_head_mesh(), seq.frontal_landmarks(), spec.focal_px,
+                           spec.principal_point, spec.distance_mm).mesh
+    if relief == 1.0:
+        return mesh
+    v = mesh.vertices.copy()
+    v[:, 2] = spec.distance_mm + relief * (v[:, 2] - spec.distance_mm)
+    return HeadMesh(v, mesh.faces, mesh.landmarks)
+
+
 def experiment_config(seq, start, settings):
     """The filter's :class:`~hiatrack.sfm.ekf.EkfConfig` on ``seq`` from frame
     ``start``: the fixed feature at its true depth, the initial depths
-    above, and one model's ``settings`` (:data:`MODELS`)."""
+    above, and one model's ``settings`` (:data:`MODELS`). With
+    ``init_model`` (the ``-model`` settings, ``--init-model``; ``start`` must
+    be the frontal frame) the features the warped model covers start at its
+    depths (std :data:`MODEL_DEPTH_STD_MM`) and the rotation centre at its
+    centre, as :func:`hiatrack.head.prior.with_model_depths` sets them."""
+    from hiatrack.head.prior import with_model_depths
     from hiatrack.sfm.ekf import EkfConfig
 
+    settings = dict(settings)
+    init_model = settings.pop("init_model", False)
+    relief = settings.pop("model_relief", 1.0)
     names = list(seq.feature_names)
     fixed = names.index(FIXED)
-    return EkfConfig(focal_px=seq.spec.focal_px, fixed_feature=fixed,
-                     fixed_depth_mm=float(seq.depth()[start][fixed]),
-                     init_depth_mm=INIT_DEPTH_MM,
-                     feature_depths_mm=tuple((names.index(n), EAR_DEPTH_MM)
-                                             for n in EAR_FEATURES),
-                     centre_depth_mm=CENTRE_DEPTH_MM, **settings)
+    cfg = EkfConfig(focal_px=seq.spec.focal_px, fixed_feature=fixed,
+                    fixed_depth_mm=float(seq.depth()[start][fixed]),
+                    init_depth_mm=INIT_DEPTH_MM,
+                    feature_depths_mm=tuple((names.index(n), EAR_DEPTH_MM)
+                                            for n in EAR_FEATURES),
+                    centre_depth_mm=None if init_model else CENTRE_DEPTH_MM, **settings)
+    if init_model:
+        if start != seq.frontal_frame:
+            raise ValueError("the warped model is fitted to the frontal frame; start there")
+        mesh = warped_model(seq, relief)
+        # the model's depths win over the ear features' guess here
+        cfg = dataclasses.replace(cfg, feature_depths_mm=())
+        cfg, _ = with_model_depths(cfg, mesh.vertices, mesh.faces,
+                                   seq.uv[start] - seq.spec.principal_point,
+                                   MODEL_DEPTH_STD_MM, seq.spec.distance_mm)
+        if cfg.centre_depth_mm is None:
+            cfg = dataclasses.replace(cfg, centre_depth_mm=CENTRE_DEPTH_MM)
+    return cfg
 
 
 def attachment_accuracy(seq, start, res):
@@ -119,14 +171,12 @@ def attachment_accuracy(seq, start, res):
     from scipy.spatial import cKDTree
 
     from hiatrack.head.attach import attachment_points
-    from hiatrack.head.shape import HeadMesh, generic_head_mesh, head_mesh
-    from hiatrack.head.warp import warp_to_frontal
+    from hiatrack.head.shape import HeadMesh, head_mesh
 
     spec = seq.spec
     R_est, t_est = res.rotation_matrices(), res.translation
     ok = np.all(np.isfinite(t_est), axis=1)
-    warped = warp_to_frontal(generic_head_mesh(), seq.frontal_landmarks(), spec.focal_px,
-                             spec.principal_point, spec.distance_mm).mesh
+    warped = warped_model(seq)
     # the warped model is in the camera frame of the frontal (= first) frame
     head = HeadMesh((warped.vertices - t_est[0]) @ R_est[0], warped.faces, warped.landmarks)
     outlines = list(seq.outlines[start:])
@@ -188,7 +238,8 @@ def evaluate(seq, start, settings, attach=True):
     # TRUE_DEPTH_STD_MM; features first seen later left out): what the
     # motion estimate is worth without the structure to learn.
     first = np.all(np.isfinite(uv[0]), axis=1)
-    known = dataclasses.replace(cfg, alpha_std_mm=TRUE_DEPTH_STD_MM, feature_depths_mm=tuple(
+    known = dataclasses.replace(cfg, alpha_std_mm=TRUE_DEPTH_STD_MM, feature_depth_stds_mm=(),
+                                feature_depths_mm=tuple(
         (i, float(depth_true[i])) for i in np.flatnonzero(first) if i != fixed))
     uv_first = np.where(first[None, :, None], uv, np.nan)
     res_known = run_filter(uv_first - pp, np.arange(start, seq.n_frames), known)
@@ -271,12 +322,19 @@ def _ratio(a, b):
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seeds", type=int, default=4, help="noise seeds 0..N-1 (all printed)")
+    ap.add_argument("--seeds", type=int, default=4,
+                    help="number of noise seeds, from --first-seed (all printed)")
+    ap.add_argument("--first-seed", type=int, default=0,
+                    help="start the seeds here instead (e.g. 10 with --seeds 10: seeds 10..19, "
+                         "held out from the settings' choice)")
     ap.add_argument("--noise", default="0,3", help="Δn values, pixels")
     ap.add_argument("--focal", type=float, default=1700.0, help="focal length, pixels")
     ap.add_argument("--models", default=",".join(MODELS),
                     help=f"motion models ({', '.join(MODELS)})")
     ap.add_argument("--no-attach", action="store_true", help="skip the attachment points")
+    ap.add_argument("--model-relief", type=float, default=1.0,
+                    help="the -model settings: scale the warped model's depths about its "
+                         "centre by this (sensitivity to a flatter or deeper generic model)")
     args = ap.parse_args(argv)
     sys.path.insert(0, str(ROOT))
     from hiatrack.synth.head import HeadSequenceSpec, synthesize_head_sequence
@@ -285,10 +343,17 @@ def main(argv=None) -> int:
     unknown = [m for m in models if m not in MODELS]
     if unknown:
         ap.error(f"unknown model(s) {unknown}")
+    if not args.model_relief > 0:
+        ap.error("--model-relief must be positive")
+    if args.model_relief != 1.0:
+        for name in [m for m in MODELS if MODELS[m].get("init_model")]:
+            MODELS[name] = dict(MODELS[name], model_relief=args.model_relief)
     spec0 = HeadSequenceSpec(focal_px=args.focal, frames=91)
     print(f"synthetic head, {spec0.size[0]}x{spec0.size[1]}, f {spec0.focal_px:g} px, "
           f"{spec0.frames} frames, yaw {spec0.yaw_start_deg:g}..{spec0.yaw_end_deg:g} deg, "
-          f"start at the frontal frame, fixed feature {FIXED}, seeds 0..{args.seeds - 1}")
+          f"start at the frontal frame, fixed feature {FIXED}, "
+          f"seeds {args.first_seed}..{args.first_seed + args.seeds - 1}"
+          + (f", model relief x{args.model_relief:g}" if args.model_relief != 1.0 else ""))
     print(f"{'Δn':>3} {'model':>13} {'seed':>4} {'conv':>4} {'α err%':>6} {'resid%':>6} "
           f"{'rot max':>7} {'rot rms':>7} {'t max%':>6} {'EKF 3D':>6} {'BA 3D':>6} "
           f"{'ratio':>5} {'EKF z':>6} {'BA z':>6} {'ratio':>5} {'att med':>7} {'att p90':>7}"
@@ -299,10 +364,10 @@ def main(argv=None) -> int:
         seqs = [synthesize_head_sequence(
             dataclasses.replace(spec0, noise_px=dn, outline_noise_px=dn),
             np.random.default_rng(seed), outlines=not args.no_attach)
-            for seed in range(args.seeds if dn > 0 else 1)]
+            for seed in range(args.first_seed, args.first_seed + (args.seeds if dn > 0 else 1))]
         for model in models:
             rows[dn, model] = []
-            for seed, seq in enumerate(seqs):
+            for seed, seq in enumerate(seqs, start=args.first_seed):
                 r = evaluate(seq, seq.frontal_frame, MODELS[model], not args.no_attach)
                 rows[dn, model].append(r)
                 print(f"{dn:3g} {model:>13} {seed:4d} {r['conv']:4d} "

@@ -103,6 +103,14 @@ class HeadEkfOptions:
     smooth : SmoothConfig or None
         Also smooth the whole track (:mod:`hiatrack.sfm.smooth`) with these
         settings (their ``sigma_px`` replaced by the filter's).
+    init_model : Path or None
+        Extension: a warped head model (``head-ekf warp``, in the camera
+        frame of the filter's first frame) giving the initial depth of
+        every first-frame feature whose ray meets it
+        (:mod:`hiatrack.head.prior`) ...
+    model_depth_std_mm : float
+        ... with this initial std. A ``--feature-depth`` given explicitly
+        wins over the model's.
     """
 
     frames: tuple = (None, None)
@@ -110,6 +118,8 @@ class HeadEkfOptions:
     progress: bool = True
     command: str | None = None
     smooth: object | None = None
+    init_model: Path | None = None
+    model_depth_std_mm: float = 20.0
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -125,6 +135,7 @@ class HeadEkfOutcome:
     plots: tuple
     smoothed: object | None = None
     smoothed_message: str | None = None
+    model_features: int | None = None
 
 
 def build_config(tracks, fixed_feature: str, feature_depths: dict, **settings):
@@ -179,6 +190,12 @@ def run_head_ekf(tracks_path: str | Path, output: str | Path, geometry: ImageGeo
     config = build_config(tracks, fixed_feature, feature_depths or {},
                           focal_px=geometry.focal_px, **settings)
     uv = geometry.to_filter(tracks.uv)
+    extra = {}
+    n_model = None
+    if options.init_model is not None:
+        config, n_model = model_prior_config(config, options.init_model, uv[0], first,
+                                             options.model_depth_std_mm)
+        extra.update(init_model=str(options.init_model), init_model_features=n_model)
     with tqdm(total=len(tracks.frames), desc="head EKF", unit="frame",
               disable=None if options.progress else True) as bar:
         result = run_filter(uv, tracks.frames, config, progress=bar.update)
@@ -187,7 +204,6 @@ def run_head_ekf(tracks_path: str | Path, output: str | Path, geometry: ImageGeo
         result, residual_uv=geometry.residual_to_px(result.residual_uv),
         ray_offset=None if result.ray_offset is None
         else geometry.residual_to_px(result.ray_offset))
-    extra = {}
     smoothed = smoothed_message = None
     if options.smooth is not None:
         smooth_config = dataclasses.replace(options.smooth, sigma_px=config.sigma_px)
@@ -205,7 +221,30 @@ def run_head_ekf(tracks_path: str | Path, output: str | Path, geometry: ImageGeo
         plots = plot_figures(options.plot_dir, result, tracks.feature_ids, residual_px,
                              geometry.size, smoothed)
     return HeadEkfOutcome(Path(output), result, tracks.feature_ids, residual_px, geometry,
-                          plots, smoothed, smoothed_message)
+                          plots, smoothed, smoothed_message, n_model)
+
+
+def model_prior_config(config, model_path, uv_first, first_frame: int,
+                       depth_std_mm: float):
+    """``config`` with the initial depths that the warped head model at
+    ``model_path`` gives the first-frame features
+    (:func:`hiatrack.head.prior.with_model_depths`). Returns ``(config,
+    number of features set)``."""
+    from hiatrack.head.prior import with_model_depths
+    from hiatrack.io.head_h5 import read_head_model
+
+    model = read_head_model(model_path)
+    frame = int(model.attrs.get("frame", -1))
+    if frame >= 0 and frame != int(first_frame):
+        raise HiatrackError(f"{model_path}: the model is warped to frame {frame} but the "
+                            f"filter starts at frame {first_frame}; start it there "
+                            f"(--frames {frame}:)")
+    try:
+        z0 = float(model.attrs.get("depth_mm", float("nan")))
+        return with_model_depths(config, model.mesh.vertices, model.mesh.faces, uv_first,
+                                 depth_std_mm, z0 if np.isfinite(z0) and z0 > 0 else None)
+    except HiatrackError as exc:
+        raise HiatrackError(f"{model_path}: {exc}") from None
 
 
 def smooth_result(uv, result, config, smooth_config):

@@ -66,6 +66,9 @@ class EkfConfig:
         Initial depth of the other features (default ``fixed_depth_mm``).
     feature_depths_mm : tuple of (int, float)
         Per-feature initial depths overriding ``init_depth_mm`` (index, mm).
+    feature_depth_stds_mm : tuple of (int, float)
+        Per-feature initial std of α overriding ``alpha_std_mm`` (index,
+        mm; e.g. for depths taken from a head model, ``--init-model``).
     centre_depth_mm : float or None
         Depth of the rotation centre ``c`` (default ``init_depth_mm``); its
         x, y are those of the first-frame features' centroid at that depth.
@@ -128,6 +131,7 @@ class EkfConfig:
     fixed_depth_mm: float
     init_depth_mm: float | None = None
     feature_depths_mm: tuple = ()
+    feature_depth_stds_mm: tuple = ()
     centre_depth_mm: float | None = None
     estimate_focal: bool = False
     focal_std_rel: float = 0.2
@@ -171,6 +175,10 @@ class EkfConfig:
         for name, ok in checks:
             if not ok:
                 raise HiatrackError(f"head EKF: bad {name} = {getattr(self, name)!r}")
+        for i, std in self.feature_depth_stds_mm:
+            if not std > 0:
+                raise HiatrackError(f"head EKF: the initial depth std of feature {i} must be "
+                                    f"positive, got {std!r}")
         for name in ("init_depth_mm", "centre_depth_mm"):
             value = getattr(self, name)
             if value is not None and not value > 0:
@@ -184,6 +192,17 @@ class EkfConfig:
     @property
     def initial_depth(self) -> float:
         return self.fixed_depth_mm if self.init_depth_mm is None else self.init_depth_mm
+
+    def initial_depths(self, features: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Initial depths and their stds (mm) of the ``features`` (indices):
+        ``init_depth_mm`` and ``alpha_std_mm`` unless overridden per feature."""
+        features = np.asarray(features, np.intp)
+        depth = np.full(len(features), self.initial_depth)
+        std = np.full(len(features), self.alpha_std_mm)
+        for table, out in ((self.feature_depths_mm, depth), (self.feature_depth_stds_mm, std)):
+            for i, value in table:
+                out[features == int(i)] = float(value)
+        return depth, std
 
 
 @dataclass(frozen=True, eq=False)
@@ -399,7 +418,7 @@ def fold(state: EkfState) -> EkfState:
 
 
 def anchor(state: EkfState, model: MeasurementModel, features: np.ndarray, uv: np.ndarray,
-           depths_mm: np.ndarray, alpha_std_mm: float,
+           depths_mm: np.ndarray, alpha_std_mm,
            offset_var: float | None = None) -> tuple[EkfState, MeasurementModel]:
     """Start features first seen now: their eq. 5.2 rays are those of
     ``uv`` in the current camera frame, posed with the current estimate.
@@ -413,7 +432,7 @@ def anchor(state: EkfState, model: MeasurementModel, features: np.ndarray, uv: n
     uv : (K, 2) float, pixels relative to the principal point
     depths_mm : (K,) float
         Initial depths from the camera centre.
-    alpha_std_mm : float
+    alpha_std_mm : float or (K,) float
         Their initial std (no correlation with the rest of the state).
     offset_var : float, optional
         Initial variance of their ray offsets (px², zero mean); required
@@ -429,7 +448,7 @@ def anchor(state: EkfState, model: MeasurementModel, features: np.ndarray, uv: n
     x[j] = np.asarray(depths_mm, np.float64) - 1.0 / x[BETA]
     P[j, :] = 0.0
     P[:, j] = 0.0
-    P[j, j] = float(alpha_std_mm) ** 2
+    P[j, j] = np.asarray(alpha_std_mm, np.float64) ** 2
     if model.offset_start >= 0:
         if offset_var is None:
             raise HiatrackError("head EKF: anchor needs offset_var when the state carries "
@@ -474,9 +493,7 @@ def initial_state(uv_first: np.ndarray, seen: np.ndarray, config: EkfConfig):
         raise HiatrackError("head EKF: the fixed feature is not seen in the first frame")
     beta = 1.0 / config.focal_px
     nv = config.n_velocity
-    depth = np.full(n, config.initial_depth, dtype=np.float64)
-    for i, d in config.feature_depths_mm:
-        depth[int(i)] = float(d)
+    depth, alpha_std = config.initial_depths(np.arange(n))
     depth[config.fixed_feature] = config.fixed_depth_mm
     centre_depth = config.initial_depth if config.centre_depth_mm is None \
         else config.centre_depth_mm
@@ -492,7 +509,7 @@ def initial_state(uv_first: np.ndarray, seen: np.ndarray, config: EkfConfig):
     p[BETA] = (config.focal_std_rel * beta) ** 2 if config.estimate_focal else 0.0
     fixed = np.zeros(n, bool)
     fixed[config.fixed_feature] = True
-    p[N_MOTION:N_MOTION + n] = np.where(fixed, 0.0, config.alpha_std_mm ** 2)
+    p[N_MOTION:N_MOTION + n] = np.where(fixed, 0.0, alpha_std ** 2)
     if nv:
         v0 = N_MOTION + n
         vs = config.velocity_std_mm
@@ -545,9 +562,12 @@ class HeadEkf:
                                   self.config.iterations)
         return info
 
-    def anchor(self, features, uv, depths_mm) -> None:
+    def anchor(self, features, uv, depths_mm, alpha_std_mm=None) -> None:
+        """Start ``features`` (:func:`anchor`); ``alpha_std_mm`` (scalar or
+        per feature) defaults to the config's ``alpha_std_mm``."""
+        std = self.config.alpha_std_mm if alpha_std_mm is None else alpha_std_mm
         self.state, self.model = anchor(self.state, self.model, features, uv, depths_mm,
-                                        self.config.alpha_std_mm, self.config.sigma_px ** 2)
+                                        std, self.config.sigma_px ** 2)
 
     def step(self, z_uv, features) -> UpdateInfo:
         """Predict, then update with the measured ``features``."""
@@ -734,10 +754,7 @@ def run_filter(uv: np.ndarray, frames: np.ndarray, config: EkfConfig,
             out["nis"][k] = info.nis
         new = np.flatnonzero(seen[k] & ~anchored)
         if len(new):
-            depths = np.full(len(new), config.initial_depth)
-            for i, d in config.feature_depths_mm:
-                depths[new == int(i)] = float(d)
-            filt.anchor(new, uv[k, new], depths)
+            filt.anchor(new, uv[k, new], *config.initial_depths(new))
             anchored[new] = True
             anchor_frame[new] = k
             out["residual"][k, new] = 0.0

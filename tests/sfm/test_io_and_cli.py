@@ -132,6 +132,50 @@ def test_head_ekf_pipeline(synthetic, tmp_path, capsys):
     assert (tmp_path / "att_s.ply").stat().st_size > 0
 
 
+def test_head_ekf_init_model(synthetic, tmp_path, capsys):
+    import json
+
+    model = tmp_path / "model.h5"
+    assert main(["-q", "head-ekf", "warp", str(synthetic / "frontal_landmarks.csv"),
+                 "--calibration", str(synthetic / "calibration.toml"), "--depth", "1300",
+                 "--frame", "10", "-o", str(model)]) == 0
+    truth = read_head_truth(synthetic / "ground_truth" / "truth.h5")
+    from hiatrack.geometry import quaternion_to_matrix
+
+    depth = (truth.points_head @ quaternion_to_matrix(truth.rotation[10]).T
+             + truth.translation[10])[:, 2]
+    base = ["head-ekf", str(synthetic / "tracks.csv"), "--calibration",
+            str(synthetic / "calibration.toml"), "--fix-feature", "3", "--depth",
+            f"{depth[3]:.2f}", "--init-model", str(model)]
+    out = tmp_path / "ekf_m.h5"
+    assert main([*base, "--frames", "10:", "--feature-depth", "5=1234", "-o", str(out)]) == 0
+    printed = capsys.readouterr().out
+    ekf = read_ekf(out)
+    cfg = json.loads(ekf.attrs["config"])
+    seen = int(np.sum(ekf.anchor_frame == 0))
+    n_set = seen - 2  # the fixed feature and the one given explicitly keep theirs
+    assert f"{n_set} feature(s) started at the depths of {model}" in printed
+    assert cfg["init_model"] == str(model) and cfg["init_model_features"] == n_set
+    given = dict((int(i), d) for i, d in cfg["feature_depths_mm"])
+    stds = dict((int(i), d) for i, d in cfg["feature_depth_stds_mm"])
+    five = list(ekf.feature_ids).index("5")
+    assert given[five] == 1234.0 and five not in stds and set(stds.values()) == {20.0}
+    truth_ids = list(truth.feature_ids)
+    for i in stds:  # within a centimetre or two of the subject's depth
+        assert abs(given[i] - depth[truth_ids.index(ekf.feature_ids[i])]) < 20.0
+        # and the initial std of those features is the model's
+        assert ekf.state_std[0, 7 + i] == pytest.approx(20.0)
+    assert ekf.state_std[0, 7 + five] == pytest.approx(100.0)
+    # the model is fitted to frame 10: a filter started elsewhere is refused
+    assert main([*base, "--frames", "5:", "-o", str(tmp_path / "x.h5")]) == 2
+    err = capsys.readouterr().err
+    assert "warped to frame 10 but the filter starts at frame 5" in err
+    assert not (tmp_path / "x.h5").exists()
+    assert main([*base[:-1], str(tmp_path / "none.h5"), "--frames", "10:", "-o",
+                 str(tmp_path / "x.h5")]) == 2
+    assert "none.h5" in capsys.readouterr().err
+
+
 def test_head_ekf_errors_and_help(synthetic, tmp_path, capsys):
     base = ["head-ekf", str(synthetic / "tracks.csv"), "--focal", "1700", "--size", "760",
             "484", "--depth", "1240", "-o", str(tmp_path / "x.h5")]
