@@ -109,8 +109,9 @@ def head_ekf():
 @_camera_options
 @click.option("--fix-feature", "fixed_feature", required=True, metavar="ID",
               help="Feature whose depth is fixed (zero variance): sets the scale.")
-@click.option("--depth", "depth_mm", required=True, type=_POSITIVE, metavar="Z",
-              help="Depth of the fixed feature in the first frame, mm.")
+@click.option("--depth", "depth_mm", type=_POSITIVE, metavar="Z",
+              help="Depth of the fixed feature in the first frame, mm [required unless "
+                   "--init-model gives it: the model's depth on its ray, as in §5.4].")
 @click.option("--init-depth", "init_depth_mm", type=_POSITIVE, metavar="Z0",
               help="Initial depth of the other features, mm [default: --depth].")
 @click.option("--feature-depth", "feature_depths", multiple=True, callback=_depths,
@@ -119,7 +120,7 @@ def head_ekf():
               help="Extension: a head model from 'head-ekf warp' fitted to the first "
                    "frame; every first-frame feature whose ray meets it starts at the "
                    "model's depth there (its relief relative to --fix-feature, which keeps "
-                   "--depth) with std --model-depth-std, and without --centre-depth the "
+                   "--depth if given) with std --model-depth-std, and without --centre-depth the "
                    "rotation centre lies at the model's centre. --feature-depth wins; "
                    "features missing the model keep --init-depth. What it gains: "
                    "docs/head_ekf.md.")

@@ -110,7 +110,8 @@ class HeadEkfOptions:
         (:mod:`hiatrack.head.prior`) ...
     model_depth_std_mm : float
         ... with this initial std. A ``--feature-depth`` given explicitly
-        wins over the model's.
+        wins over the model's. Without ``fixed_depth_mm`` in the settings,
+        the fixed feature's depth is the model's on its ray (§5.4).
     """
 
     frames: tuple = (None, None)
@@ -187,13 +188,22 @@ def run_head_ekf(tracks_path: str | Path, output: str | Path, geometry: ImageGeo
     if seen0.sum() < 3:
         raise HiatrackError(f"{tracks_path}: only {int(seen0.sum())} feature(s) in the first "
                             f"frame ({first}); the filter needs at least 3")
+    uv = geometry.to_filter(tracks.uv)
+    model = None if options.init_model is None else read_init_model(options.init_model, first)
+    if settings.get("fixed_depth_mm") is None:
+        # §5.4: the fixed feature's depth is "the depth of the corresponding
+        # vertex in the warped model"
+        if model is None:
+            raise HiatrackError("give --depth (the fixed feature's depth), or --init-model to "
+                                "take it from the warped model")
+        settings = dict(settings, fixed_depth_mm=model_depth_of(
+            model, options.init_model, uv[0], fixed_idx, geometry.focal_px, fixed_feature))
     config = build_config(tracks, fixed_feature, feature_depths or {},
                           focal_px=geometry.focal_px, **settings)
-    uv = geometry.to_filter(tracks.uv)
     extra = {}
     n_model = None
-    if options.init_model is not None:
-        config, n_model = model_prior_config(config, options.init_model, uv[0], first,
+    if model is not None:
+        config, n_model = model_prior_config(config, model, options.init_model, uv[0],
                                              options.model_depth_std_mm)
         extra.update(init_model=str(options.init_model), init_model_features=n_model)
     with tqdm(total=len(tracks.frames), desc="head EKF", unit="frame",
@@ -224,13 +234,10 @@ def run_head_ekf(tracks_path: str | Path, output: str | Path, geometry: ImageGeo
                           plots, smoothed, smoothed_message, n_model)
 
 
-def model_prior_config(config, model_path, uv_first, first_frame: int,
-                       depth_std_mm: float):
-    """``config`` with the initial depths that the warped head model at
-    ``model_path`` gives the first-frame features
-    (:func:`hiatrack.head.prior.with_model_depths`). Returns ``(config,
-    number of features set)``."""
-    from hiatrack.head.prior import with_model_depths
+def read_init_model(model_path, first_frame: int):
+    """The warped head model of ``--init-model``, checked to be fitted to
+    the filter's first frame (a model of unknown frame, -1, is taken to
+    be)."""
     from hiatrack.io.head_h5 import read_head_model
 
     model = read_head_model(model_path)
@@ -239,8 +246,31 @@ def model_prior_config(config, model_path, uv_first, first_frame: int,
         raise HiatrackError(f"{model_path}: the model is warped to frame {frame} but the "
                             f"filter starts at frame {first_frame}; start it there "
                             f"(--frames {frame}:)")
+    return model
+
+
+def model_depth_of(model, model_path, uv_first, feature: int, focal_px: float,
+                   label: str) -> float:
+    """Depth (mm) at which ``feature``'s first-frame ray meets the model."""
+    from hiatrack.head.prior import model_feature_depths
+
+    depth = model_feature_depths(model.mesh.vertices, model.mesh.faces,
+                                 uv_first[feature][None], focal_px)[0]
+    if not np.isfinite(depth):
+        raise HiatrackError(f"{model_path}: the first-frame ray of feature {label!r} misses "
+                            f"the head model")
+    return float(depth)
+
+
+def model_prior_config(config, model, model_path, uv_first, depth_std_mm: float):
+    """``config`` with the initial depths that the warped head ``model``
+    (read from ``model_path``) gives the first-frame features
+    (:func:`hiatrack.head.prior.with_model_depths`). Returns ``(config,
+    number of features set)``."""
+    from hiatrack.head.prior import with_model_depths
+
+    z0 = float(model.attrs.get("depth_mm", float("nan")))
     try:
-        z0 = float(model.attrs.get("depth_mm", float("nan")))
         return with_model_depths(config, model.mesh.vertices, model.mesh.faces, uv_first,
                                  depth_std_mm, z0 if np.isfinite(z0) and z0 > 0 else None)
     except HiatrackError as exc:

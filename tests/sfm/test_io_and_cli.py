@@ -166,6 +166,26 @@ def test_head_ekf_init_model(synthetic, tmp_path, capsys):
         # and the initial std of those features is the model's
         assert ekf.state_std[0, 7 + i] == pytest.approx(20.0)
     assert ekf.state_std[0, 7 + five] == pytest.approx(100.0)
+    # without --depth the fixed feature's depth is the model's (§5.4), and
+    # the model's depths are taken as they are
+    from hiatrack.head.prior import model_feature_depths
+    from hiatrack.io.tracks_csv import read_tracks_csv
+
+    tracks = read_tracks_csv(synthetic / "tracks.csv").select_frames(10, None)
+    m = read_head_model(model)
+    pp = np.asarray(ekf.attrs["principal_point"], np.float64)
+    raw = model_feature_depths(m.mesh.vertices, m.mesh.faces, tracks.uv[0] - pp,
+                               float(ekf.attrs["focal_px"]))
+    bare = [a for a in base if a not in ("--depth", f"{depth[3]:.2f}")]
+    out2 = tmp_path / "ekf_m2.h5"
+    assert main([*bare, "--frames", "10:", "-o", str(out2)]) == 0
+    cfg2 = json.loads(read_ekf(out2).attrs["config"])
+    fixed = tracks.index_of("3")
+    assert cfg2["fixed_depth_mm"] == pytest.approx(raw[fixed])
+    for i, d in cfg2["feature_depths_mm"]:
+        assert d == pytest.approx(raw[int(i)])
+    assert main([*bare[:-2], "--frames", "10:", "-o", str(tmp_path / "x.h5")]) == 2
+    assert "give --depth" in capsys.readouterr().err
     # the model is fitted to frame 10: a filter started elsewhere is refused
     assert main([*base, "--frames", "5:", "-o", str(tmp_path / "x.h5")]) == 2
     err = capsys.readouterr().err
