@@ -113,15 +113,17 @@ def head_ekf():
               help="Depth of the fixed feature in the first frame, mm [required unless "
                    "--init-model gives it: the model's depth on its ray, as in §5.4].")
 @click.option("--init-depth", "init_depth_mm", type=_POSITIVE, metavar="Z0",
-              help="Initial depth of the other features, mm [default: --depth].")
+              help="Initial depth of the other features, mm [default: the fixed "
+                   "feature's depth].")
 @click.option("--feature-depth", "feature_depths", multiple=True, callback=_depths,
               metavar="ID=Z", help="Initial depth of one feature (repeatable).")
 @click.option("--init-model", type=click.Path(path_type=Path, dir_okay=False), metavar="MODEL",
               help="Extension: a head model from 'head-ekf warp' fitted to the first "
                    "frame; every first-frame feature whose ray meets it starts at the "
                    "model's depth there (its relief relative to --fix-feature, which keeps "
-                   "--depth if given) with std --model-depth-std, and without --centre-depth the "
-                   "rotation centre lies at the model's centre. --feature-depth wins; "
+                   "--depth if given; the model is scaled about the camera to put it there) "
+                   "with std --model-depth-std, and without --centre-depth the rotation "
+                   "centre lies at the depth of the model's centre. --feature-depth wins; "
                    "features missing the model keep --init-depth. What it gains: "
                    "docs/head_ekf.md.")
 @click.option("--model-depth-std", "model_depth_std_mm", type=_POSITIVE, default=20.0,
@@ -130,7 +132,7 @@ def head_ekf():
                    "shape error).")
 @click.option("--centre-depth", "centre_depth_mm", type=_POSITIVE, metavar="Z",
               help="Depth of the rotation centre (the head's centre) [default: the "
-                   "model's with --init-model, else --init-depth].")
+                   "model centre's with --init-model, else --init-depth].")
 @click.option("-o", "--output", required=True, type=click.Path(path_type=Path, dir_okay=False),
               help="ekf.h5 to write (FORMATS.md, 'Feature tracks and head EKF').")
 @click.option("--plot", "plot_dir", type=click.Path(path_type=Path, file_okay=False),

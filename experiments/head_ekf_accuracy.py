@@ -23,11 +23,12 @@ and each of them again with the ray-offset extension (``identity-rays``,
 estimated too instead of taken as exact). And each of those four started
 from the generic head model (``identity-model``, ..., ``velocity-rays-model``:
 ``--init-model``, the extension of :mod:`hiatrack.head.prior`): the generic
-head warped to the exact frontal landmarks at Z0 = 1300 mm, every feature
-whose first-frame ray meets it at the model's depth relative to the fixed
-feature (std 20 mm; the ear features too), the rotation centre at the
-model's centre. ``--model-relief S`` scales the warped model's depths about
-its centre by S first: a flatter or deeper generic model.
+head warped to the exact frontal landmarks at Z0 = 1300 mm and scaled
+about the camera to put the fixed feature at its depth, every feature
+whose first-frame ray meets it at the model's depth (std 20 mm; the ear
+features too), the rotation centre at the depth of the model's centre.
+``--model-relief S`` scales the warped model's depths about its centre by
+S first: a flatter or deeper generic model.
 
 All: ``--sigma-px 2 --iterations 3``, rigid structure. Prints per noise
 level Δn, model and seed (every seed, none left out):
@@ -354,7 +355,7 @@ def main(argv=None) -> int:
           f"start at the frontal frame, fixed feature {FIXED}, "
           f"seeds {args.first_seed}..{args.first_seed + args.seeds - 1}"
           + (f", model relief x{args.model_relief:g}" if args.model_relief != 1.0 else ""))
-    print(f"{'Δn':>3} {'model':>13} {'seed':>4} {'conv':>4} {'α err%':>6} {'resid%':>6} "
+    print(f"{'Δn':>3} {'model':>19} {'seed':>4} {'conv':>4} {'α err%':>6} {'resid%':>6} "
           f"{'rot max':>7} {'rot rms':>7} {'t max%':>6} {'EKF 3D':>6} {'BA 3D':>6} "
           f"{'ratio':>5} {'EKF z':>6} {'BA z':>6} {'ratio':>5} {'att med':>7} {'att p90':>7}"
           f" {'BA rot':>6} {'PnP rot':>7} {'floor':>5} {'S rot':>5} {'S rms':>5} {'S t%':>5}"
@@ -370,7 +371,7 @@ def main(argv=None) -> int:
             for seed, seq in enumerate(seqs, start=args.first_seed):
                 r = evaluate(seq, seq.frontal_frame, MODELS[model], not args.no_attach)
                 rows[dn, model].append(r)
-                print(f"{dn:3g} {model:>13} {seed:4d} {r['conv']:4d} "
+                print(f"{dn:3g} {model:>19} {seed:4d} {r['conv']:4d} "
                       f"{100 * r['alpha_rel']:6.2f} {100 * r['resid']:6.3f} "
                       f"{r['rot_max']:7.2f} {r['rot_rms']:7.2f} {100 * r['trans_max']:6.2f} "
                       f"{r['ekf3d']:6.2f} {r['ba3d']:6.2f} {_ratio(r['ekf3d'], r['ba3d'])} "

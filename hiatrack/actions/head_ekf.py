@@ -189,15 +189,18 @@ def run_head_ekf(tracks_path: str | Path, output: str | Path, geometry: ImageGeo
         raise HiatrackError(f"{tracks_path}: only {int(seen0.sum())} feature(s) in the first "
                             f"frame ({first}); the filter needs at least 3")
     uv = geometry.to_filter(tracks.uv)
-    model = None if options.init_model is None else read_init_model(options.init_model, first)
+    model = None
+    if options.init_model is not None:
+        model = read_init_model(options.init_model, first, options.frames)
+        model_fixed_depth = model_depth_of(model, options.init_model, uv[0], fixed_idx,
+                                           geometry.focal_px, fixed_feature)
     if settings.get("fixed_depth_mm") is None:
         # §5.4: the fixed feature's depth is "the depth of the corresponding
         # vertex in the warped model"
         if model is None:
             raise HiatrackError("give --depth (the fixed feature's depth), or --init-model to "
                                 "take it from the warped model")
-        settings = dict(settings, fixed_depth_mm=model_depth_of(
-            model, options.init_model, uv[0], fixed_idx, geometry.focal_px, fixed_feature))
+        settings = dict(settings, fixed_depth_mm=model_fixed_depth)
     config = build_config(tracks, fixed_feature, feature_depths or {},
                           focal_px=geometry.focal_px, **settings)
     extra = {}
@@ -234,18 +237,19 @@ def run_head_ekf(tracks_path: str | Path, output: str | Path, geometry: ImageGeo
                           plots, smoothed, smoothed_message, n_model)
 
 
-def read_init_model(model_path, first_frame: int):
+def read_init_model(model_path, first_frame: int, frames=(None, None)):
     """The warped head model of ``--init-model``, checked to be fitted to
     the filter's first frame (a model of unknown frame, -1, is taken to
-    be)."""
+    be); ``frames`` is ``--frames`` for the hint."""
     from hiatrack.io.head_h5 import read_head_model
 
     model = read_head_model(model_path)
     frame = int(model.attrs.get("frame", -1))
     if frame >= 0 and frame != int(first_frame):
+        stop = "" if frames[1] is None else str(frames[1])
         raise HiatrackError(f"{model_path}: the model is warped to frame {frame} but the "
                             f"filter starts at frame {first_frame}; start it there "
-                            f"(--frames {frame}:)")
+                            f"(--frames {frame}:{stop})")
     return model
 
 

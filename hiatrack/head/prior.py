@@ -5,8 +5,9 @@ one number from the warped generic model: the depth of the fixed eye
 corner ("the depth of the corresponding vertex in the warped model"), and
 starts every other feature at a guess (125 or 130 cm). The model warped to
 the first (frontal) frame says more: each feature's first-frame ray meets
-its surface at a depth. Those depths, relative to the fixed feature's, are
-the head's relief up to the generic model's error; given to the filter as
+its surface at a depth. Those depths, with the model scaled about the
+camera centre to put the fixed feature at its given depth, are the head's
+relief up to the generic model's error; given to the filter as
 its initial structure with a std of that size (2 cm by default, where the
 guess has 10), they give it the relief that it otherwise learns slowly
 from a flat start, linearizing the early frames at a flattened head.
@@ -127,28 +128,32 @@ def with_model_depths(config, vertices_cam: np.ndarray, faces: np.ndarray,
     Returns
     -------
     config : EkfConfig
-        The model's depths (:func:`model_feature_depths`) are shifted so that
-        the fixed feature's is ``config.fixed_depth_mm`` (the model gives the
-        relief, the fixed feature where it lies). They and ``depth_std_mm`` are
-        added to ``feature_depths_mm`` and ``feature_depth_stds_mm`` for every
+        The model is scaled about the camera centre so that the fixed
+        feature's depth is ``config.fixed_depth_mm`` (the same image, the
+        model's shape, the fixed feature's scale): every depth of
+        :func:`model_feature_depths` times ``fixed_depth_mm / model depth of
+        the fixed feature``. Those depths and ``depth_std_mm`` are added to
+        ``feature_depths_mm`` and ``feature_depth_stds_mm`` for every
         feature whose ray meets the model, except the fixed feature and
         those that ``config`` gives a depth already. With
         ``model_centre_depth_mm`` and no ``config.centre_depth_mm``, the
-        rotation centre's depth is the model's, shifted the same way.
+        rotation centre's depth is the model's centre's, scaled the same
+        way (its x, y stay those of the filter's default).
     n_set : int
         How many features got a model depth.
     """
-    if not depth_std_mm > 0:
-        raise HiatrackError(f"the model depths' std must be positive, got {depth_std_mm!r}")
+    if not (np.isfinite(depth_std_mm) and depth_std_mm > 0):
+        raise HiatrackError(f"the model depths' std must be positive and finite, got "
+                            f"{depth_std_mm!r}")
     fixed = int(config.fixed_feature)
     depth = model_feature_depths(vertices_cam, faces, uv_first, config.focal_px)
     if not np.isfinite(depth[fixed]):
         raise HiatrackError("the fixed feature's first-frame ray misses the head model")
-    shift = float(config.fixed_depth_mm) - depth[fixed]
-    depth = depth + shift
+    scale = float(config.fixed_depth_mm) / depth[fixed]
+    depth = depth * scale
     centre = config.centre_depth_mm
     if centre is None and model_centre_depth_mm is not None:
-        centre = float(model_centre_depth_mm) + shift
+        centre = float(model_centre_depth_mm) * scale
     given = {int(i) for i, _ in config.feature_depths_mm} | {fixed}
     use = [int(i) for i in np.flatnonzero(np.isfinite(depth)) if int(i) not in given]
     config = dataclasses.replace(

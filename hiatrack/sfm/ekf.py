@@ -176,9 +176,9 @@ class EkfConfig:
             if not ok:
                 raise HiatrackError(f"head EKF: bad {name} = {getattr(self, name)!r}")
         for i, std in self.feature_depth_stds_mm:
-            if not std > 0:
+            if not (np.isfinite(std) and std > 0):
                 raise HiatrackError(f"head EKF: the initial depth std of feature {i} must be "
-                                    f"positive, got {std!r}")
+                                    f"positive and finite, got {std!r}")
         for name in ("init_depth_mm", "centre_depth_mm"):
             value = getattr(self, name)
             if value is not None and not value > 0:

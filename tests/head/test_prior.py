@@ -97,9 +97,12 @@ def test_model_depths_follow_the_subjects_relief(frontal_sequence):
     assert np.max(np.abs(rel)) < 15.0 and np.sqrt(np.mean(rel ** 2)) < 8.0
     guess = np.array([1250.0 - true[i] for i in stds])
     assert np.sqrt(np.mean(guess ** 2)) > 2 * np.sqrt(np.mean(rel ** 2))
-    # the rotation centre: the model's Z0, shifted with the fixed feature
-    shift = true[fixed] - depth[fixed]
-    assert out.centre_depth_mm == pytest.approx(seq.spec.distance_mm + shift)
+    # the model scaled about the camera centre to put the fixed feature at
+    # its depth: every depth and the centre's (the model's Z0) by one factor
+    scale = true[fixed] / depth[fixed]
+    for i in stds:
+        assert given[i] == pytest.approx(depth[i] * scale)
+    assert out.centre_depth_mm == pytest.approx(seq.spec.distance_mm * scale)
     assert abs(out.centre_depth_mm - seq.translation[k][2]) < 15.0
     # an explicit centre depth stays
     kept, _ = with_model_depths(dataclasses.replace(config, centre_depth_mm=1290.0),
@@ -115,8 +118,9 @@ def test_model_depths_errors(frontal_sequence):
     far[3] = (700.0, 0.0)  # the fixed feature's ray passes beside the head
     with pytest.raises(HiatrackError, match="fixed feature's first-frame ray misses"):
         with_model_depths(config, mesh.vertices, mesh.faces, far, 10.0)
-    with pytest.raises(HiatrackError, match="std must be positive"):
-        with_model_depths(config, mesh.vertices, mesh.faces, uv, 0.0)
+    for bad in (0.0, np.inf, np.nan):
+        with pytest.raises(HiatrackError, match="std must be positive and finite"):
+            with_model_depths(config, mesh.vertices, mesh.faces, uv, bad)
     with pytest.raises(HiatrackError, match="uv must be"):
         model_feature_depths(mesh.vertices, mesh.faces, uv[:, :1], 1700.0)
 
@@ -140,6 +144,7 @@ def test_per_feature_depth_std_sets_the_initial_covariance():
     j = N_MOTION + 4
     assert filt.state.P[j, j] == pytest.approx(9.0)
     assert filt.state.x[j] == pytest.approx(1260.0 - 1700.0)
-    with pytest.raises(HiatrackError, match="initial depth std of feature 1"):
-        EkfConfig(focal_px=1700.0, fixed_feature=0, fixed_depth_mm=1240.0,
-                  feature_depth_stds_mm=((1, 0.0),))
+    for bad in (0.0, np.inf):
+        with pytest.raises(HiatrackError, match="initial depth std of feature 1"):
+            EkfConfig(focal_px=1700.0, fixed_feature=0, fixed_depth_mm=1240.0,
+                      feature_depth_stds_mm=((1, bad),))

@@ -184,12 +184,22 @@ def test_head_ekf_init_model(synthetic, tmp_path, capsys):
     assert cfg2["fixed_depth_mm"] == pytest.approx(raw[fixed])
     for i, d in cfg2["feature_depths_mm"]:
         assert d == pytest.approx(raw[int(i)])
+    assert cfg2["centre_depth_mm"] == pytest.approx(m.attrs["depth_mm"])
+    # with --depth the model is scaled about the camera to put the fixed
+    # feature there: the depths and the rotation centre by one factor
+    scale = depth[3] / raw[fixed]
+    for i, d in given.items():
+        if i in stds:
+            assert d == pytest.approx(raw[i] * scale, rel=1e-4)
+    assert cfg["centre_depth_mm"] == pytest.approx(m.attrs["depth_mm"] * scale, rel=1e-4)
     assert main([*bare[:-2], "--frames", "10:", "-o", str(tmp_path / "x.h5")]) == 2
     assert "give --depth" in capsys.readouterr().err
     # the model is fitted to frame 10: a filter started elsewhere is refused
     assert main([*base, "--frames", "5:", "-o", str(tmp_path / "x.h5")]) == 2
     err = capsys.readouterr().err
     assert "warped to frame 10 but the filter starts at frame 5" in err
+    assert main([*base, "--frames", "5:15", "-o", str(tmp_path / "x.h5")]) == 2
+    assert "(--frames 10:15)" in capsys.readouterr().err
     assert not (tmp_path / "x.h5").exists()
     assert main([*base[:-1], str(tmp_path / "none.h5"), "--frames", "10:", "-o",
                  str(tmp_path / "x.h5")]) == 2
