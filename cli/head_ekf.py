@@ -220,6 +220,9 @@ def filter_(ctx, tracks, calibration, camera_name, focal_px, size, fixed_feature
     """Run the head EKF on TRACKS (tracks.csv)."""
     from hiatrack.actions.head_ekf import HeadEkfOptions, image_geometry, run_head_ekf
 
+    if init_model is None and ctx.get_parameter_source("model_depth_std_mm") \
+            is not click.core.ParameterSource.DEFAULT:
+        raise click.UsageError("--model-depth-std needs --init-model")
     geometry = image_geometry(calibration, camera_name, focal_px, size)
     settings = dict(fixed_depth_mm=depth_mm, init_depth_mm=init_depth_mm,
                     centre_depth_mm=centre_depth_mm, estimate_focal=estimate_focal,
@@ -247,6 +250,10 @@ def filter_(ctx, tracks, calibration, camera_name, focal_px, size, fixed_feature
                              init_model=init_model, model_depth_std_mm=model_depth_std_mm)
     outcome = run_head_ekf(tracks, output, geometry, fixed_feature, settings, feature_depths,
                            options)
+    if outcome.model_frame == -1:
+        click.echo(f"warning: {init_model} does not record the frame it was warped to "
+                   f"(head-ekf warp --frame); taken to be the filter's first frame, "
+                   f"{int(outcome.result.frames[0])}", err=True)
     if not ctx.obj["quiet"]:
         import numpy as np
 

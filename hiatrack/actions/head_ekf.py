@@ -126,7 +126,9 @@ class HeadEkfOptions:
 @dataclasses.dataclass(frozen=True, eq=False)
 class HeadEkfOutcome:
     """What :func:`run_head_ekf` did: the result, the feature labels, the
-    pixel residuals and the files written."""
+    pixel residuals and the files written; with ``--init-model``, how many
+    features started from the model and the frame it records (-1:
+    unknown)."""
 
     output: Path
     result: object
@@ -137,6 +139,7 @@ class HeadEkfOutcome:
     smoothed: object | None = None
     smoothed_message: str | None = None
     model_features: int | None = None
+    model_frame: int | None = None
 
 
 def build_config(tracks, fixed_feature: str, feature_depths: dict, **settings):
@@ -234,7 +237,8 @@ def run_head_ekf(tracks_path: str | Path, output: str | Path, geometry: ImageGeo
         plots = plot_figures(options.plot_dir, result, tracks.feature_ids, residual_px,
                              geometry.size, smoothed)
     return HeadEkfOutcome(Path(output), result, tracks.feature_ids, residual_px, geometry,
-                          plots, smoothed, smoothed_message, n_model)
+                          plots, smoothed, smoothed_message, n_model,
+                          None if model is None else int(model.attrs.get("frame", -1)))
 
 
 def read_init_model(model_path, first_frame: int, frames=(None, None)):

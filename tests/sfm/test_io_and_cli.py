@@ -204,6 +204,18 @@ def test_head_ekf_init_model(synthetic, tmp_path, capsys):
     assert main([*base[:-1], str(tmp_path / "none.h5"), "--frames", "10:", "-o",
                  str(tmp_path / "x.h5")]) == 2
     assert "none.h5" in capsys.readouterr().err
+    # --model-depth-std alone is refused; a model that does not record its
+    # frame is used with a warning
+    assert main([*bare[:-2], "--depth", "1240", "--model-depth-std", "5", "-o",
+                 str(tmp_path / "x.h5")]) == 2
+    assert "--model-depth-std needs --init-model" in capsys.readouterr().err
+    unknown = tmp_path / "model_unknown.h5"
+    assert main(["-q", "head-ekf", "warp", str(synthetic / "frontal_landmarks.csv"),
+                 "--calibration", str(synthetic / "calibration.toml"), "--depth", "1300",
+                 "-o", str(unknown)]) == 0
+    assert main([*base[:-1], str(unknown), "--frames", "10:", "-o",
+                 str(tmp_path / "u.h5")]) == 0
+    assert "does not record the frame it was warped to" in capsys.readouterr().err
 
 
 def test_head_ekf_errors_and_help(synthetic, tmp_path, capsys):
