@@ -28,7 +28,8 @@ about the camera to put the fixed feature at its depth, every feature
 whose first-frame ray meets it at the model's depth (std 20 mm; the ear
 features too), the rotation centre at the depth of the model's centre.
 ``--model-relief S`` scales the warped model's depths about its centre by
-S first: a flatter or deeper generic model.
+S first: a flatter or deeper generic model. ``--model-depth-std MM`` changes the
+std.
 
 All: ``--sigma-px 2 --iterations 3``, rigid structure. Prints per noise
 level Δn, model and seed (every seed, none left out):
@@ -68,7 +69,7 @@ runs seed 0 only.
 
 Usage: python experiments/head_ekf_accuracy.py [--seeds N] [--first-seed K] [--noise 0,3]
            [--focal F] [--models identity,velocity,identity-rays,velocity-rays,...]
-           [--no-attach] [--model-relief S]
+           [--no-attach] [--model-relief S] [--model-depth-std MM]
 """
 
 from __future__ import annotations
@@ -136,7 +137,8 @@ def experiment_config(seq, start, settings):
     above, and one model's ``settings`` (:data:`MODELS`). With
     ``init_model`` (the ``-model`` settings, ``--init-model``; ``start`` must
     be the frontal frame) the features the warped model covers start at its
-    depths (std :data:`MODEL_DEPTH_STD_MM`) and the rotation centre at its
+    depths (std ``model_depth_std``, default :data:`MODEL_DEPTH_STD_MM`) and
+    the rotation centre at its
     centre, as :func:`hiatrack.head.prior.with_model_depths` sets them."""
     from hiatrack.head.prior import with_model_depths
     from hiatrack.sfm.ekf import EkfConfig
@@ -144,6 +146,7 @@ def experiment_config(seq, start, settings):
     settings = dict(settings)
     init_model = settings.pop("init_model", False)
     relief = settings.pop("model_relief", 1.0)
+    model_std = settings.pop("model_depth_std", MODEL_DEPTH_STD_MM)
     names = list(seq.feature_names)
     fixed = names.index(FIXED)
     cfg = EkfConfig(focal_px=seq.spec.focal_px, fixed_feature=fixed,
@@ -160,9 +163,7 @@ def experiment_config(seq, start, settings):
         cfg = dataclasses.replace(cfg, feature_depths_mm=())
         cfg, _ = with_model_depths(cfg, mesh.vertices, mesh.faces,
                                    seq.uv[start] - seq.spec.principal_point,
-                                   MODEL_DEPTH_STD_MM, seq.spec.distance_mm)
-        if cfg.centre_depth_mm is None:
-            cfg = dataclasses.replace(cfg, centre_depth_mm=CENTRE_DEPTH_MM)
+                                   model_std, seq.spec.distance_mm)
     return cfg
 
 
@@ -336,6 +337,9 @@ def main(argv=None) -> int:
     ap.add_argument("--model-relief", type=float, default=1.0,
                     help="the -model settings: scale the warped model's depths about its "
                          "centre by this (sensitivity to a flatter or deeper generic model)")
+    ap.add_argument("--model-depth-std", type=float, default=MODEL_DEPTH_STD_MM,
+                    help="the -model settings: initial std of the model's depths, mm "
+                         "(--model-depth-std of hiatrack head-ekf)")
     args = ap.parse_args(argv)
     sys.path.insert(0, str(ROOT))
     from hiatrack.synth.head import HeadSequenceSpec, synthesize_head_sequence
@@ -344,17 +348,19 @@ def main(argv=None) -> int:
     unknown = [m for m in models if m not in MODELS]
     if unknown:
         ap.error(f"unknown model(s) {unknown}")
-    if not args.model_relief > 0:
-        ap.error("--model-relief must be positive")
-    if args.model_relief != 1.0:
-        for name in [m for m in MODELS if MODELS[m].get("init_model")]:
-            MODELS[name] = dict(MODELS[name], model_relief=args.model_relief)
+    if not args.model_relief > 0 or not args.model_depth_std > 0:
+        ap.error("--model-relief and --model-depth-std must be positive")
+    for name in [m for m in MODELS if MODELS[m].get("init_model")]:
+        MODELS[name] = dict(MODELS[name], model_relief=args.model_relief,
+                            model_depth_std=args.model_depth_std)
     spec0 = HeadSequenceSpec(focal_px=args.focal, frames=91)
     print(f"synthetic head, {spec0.size[0]}x{spec0.size[1]}, f {spec0.focal_px:g} px, "
           f"{spec0.frames} frames, yaw {spec0.yaw_start_deg:g}..{spec0.yaw_end_deg:g} deg, "
           f"start at the frontal frame, fixed feature {FIXED}, "
           f"seeds {args.first_seed}..{args.first_seed + args.seeds - 1}"
-          + (f", model relief x{args.model_relief:g}" if args.model_relief != 1.0 else ""))
+          + (f", model relief x{args.model_relief:g}" if args.model_relief != 1.0 else "")
+          + (f", model depth std {args.model_depth_std:g} mm"
+             if args.model_depth_std != MODEL_DEPTH_STD_MM else ""))
     print(f"{'Δn':>3} {'model':>19} {'seed':>4} {'conv':>4} {'α err%':>6} {'resid%':>6} "
           f"{'rot max':>7} {'rot rms':>7} {'t max%':>6} {'EKF 3D':>6} {'BA 3D':>6} "
           f"{'ratio':>5} {'EKF z':>6} {'BA z':>6} {'ratio':>5} {'att med':>7} {'att p90':>7}"
