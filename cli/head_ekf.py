@@ -181,6 +181,13 @@ def head_ekf():
               help="Extension: also estimate each feature's first image position (2 more "
                    "states per feature, prior std --sigma-px) instead of taking it as exact "
                    "(eq. 5.2). Written to /ray_offset. What it gains: docs/head_ekf.md.")
+@click.option("--lag", "lag_frames", type=click.IntRange(min=0), default=0, show_default=True,
+              metavar="L",
+              help="Extension: fixed-lag smoothing, still recursive: the state also carries "
+                   "the poses of the last L frames, which later updates correct, so each "
+                   "frame's pose is also estimated from the L frames after it (L frames "
+                   "late; 0: off). Written to /lagged_* beside the filter's own estimates; "
+                   "docs/head_ekf.md.")
 @click.option("--smooth", is_flag=True,
               help="Extension: after filtering, also refine the whole track at once "
                    "(maximum a posteriori poses and structure of all frames, with a "
@@ -214,7 +221,7 @@ def filter_(ctx, tracks, calibration, camera_name, focal_px, size, fixed_feature
             estimate_focal, focal_std_rel, sigma_px, motion_model, sigma_translation_mm,
             sigma_rotation_deg, sigma_velocity_mm, sigma_angular_velocity_deg,
             velocity_std_mm, angular_velocity_std_deg, sigma_alpha_mm, sigma_beta_rel,
-            alpha_std_mm, ray_offsets, smooth, smooth_sigma_rotation_deg,
+            alpha_std_mm, ray_offsets, lag_frames, smooth, smooth_sigma_rotation_deg,
             smooth_sigma_translation_mm, iterations, nis_limit, diverge_frames, nis_window,
             nis_window_limit, min_features):
     """Run the head EKF on TRACKS (tracks.csv)."""
@@ -238,7 +245,7 @@ def filter_(ctx, tracks, calibration, camera_name, focal_px, size, fixed_feature
                     ray_offsets=ray_offsets, iterations=iterations, nis_limit=nis_limit,
                     diverge_frames=diverge_frames,
                     nis_window=nis_window, nis_window_limit=nis_window_limit,
-                    min_features=min_features)
+                    min_features=min_features, lag_frames=lag_frames)
     smooth_config = None
     if smooth:
         from hiatrack.sfm.smooth import SmoothConfig
@@ -333,9 +340,12 @@ def warp(ctx, landmarks, calibration, camera_name, focal_px, size, depth_mm, out
 @click.option("--smoothed", is_flag=True,
               help="Move the model with the smoothed track (/smoothed_*, written by "
                    "head-ekf --smooth) instead of the filter's.")
+@click.option("--lagged", is_flag=True,
+              help="Move the model with the fixed-lag track (/lagged_*, written by "
+                   "head-ekf --lag) instead of the filter's.")
 @click.pass_context
 def attach(ctx, ekf, outlines, model, output, mesh_path, model_frame, max_distance_mm,
-           samples, smoothed):
+           samples, smoothed, lagged):
     """Attachment points from head outlines (§5.3, Figures 5.7-5.8).
 
     EKF is the filter's ekf.h5, OUTLINES an outlines.csv (frame,point,u,v),
@@ -348,7 +358,8 @@ def attach(ctx, ekf, outlines, model, output, mesh_path, model_frame, max_distan
 
     outcome = run_attach(ekf, outlines, model, output, model_frame=model_frame,
                          mesh_path=mesh_path, max_distance_mm=max_distance_mm,
-                         samples=samples, progress=ctx.obj["progress"], smoothed=smoothed)
+                         samples=samples, progress=ctx.obj["progress"], smoothed=smoothed,
+                         lagged=lagged)
     if not ctx.obj["quiet"]:
         import numpy as np
 

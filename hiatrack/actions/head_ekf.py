@@ -312,7 +312,8 @@ def plot_figures(folder: str | Path, result, feature_ids, residual_px, size,
     """Figures 5.2–5.5 as PNG files: structure (α, cm), translation (cm),
     rotation (quaternion) and residuals (fractions of the image extent) per
     frame; a smoothed track (``SmoothResult``), when given, dotted on the
-    translation and rotation plots. Returns the paths written."""
+    translation and rotation plots, and the fixed-lag track (``--lag``),
+    when the result holds one, dash-dotted. Returns the paths written."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -324,6 +325,13 @@ def plot_figures(folder: str | Path, result, feature_ids, residual_px, size,
     folder.mkdir(parents=True, exist_ok=True)
     frames = result.frames
     extent = float(max(size))
+    # the other tracks drawn over the filter's: (label, rotation, translation, style)
+    others = []
+    if smoothed is not None:
+        others.append(("smoothed", smoothed.rotation, smoothed.translation, ":"))
+    if getattr(result, "lagged_rotation", None) is not None:
+        others.append((f"lag {result.lag_frames}", result.lagged_rotation,
+                       result.lagged_translation, "-."))
     specs = [
         ("structure.png", "Figure 5.2: structure estimates α_i (cm)", result.alpha / 10.0,
          [f"α {f}" for f in feature_ids]),
@@ -343,24 +351,25 @@ def plot_figures(folder: str | Path, result, feature_ids, residual_px, size,
             axes.plot(frames, values[:, 1], label=labels[1])
             ax2 = axes.twinx()
             ax2.plot(frames, values[:, 2], "k--", label=labels[2])
-            if smoothed is not None:
-                t = smoothed.translation / 10.0
+            for label, _, translation, style in others:
+                t = translation / 10.0
                 for j, colour in ((0, "C0"), (1, "C1")):
-                    axes.plot(frames, t[:, j], ":", color=colour, label=f"{labels[j]} smoothed")
-                ax2.plot(frames, t[:, 2], "k:", label=f"{labels[2]} smoothed")
+                    axes.plot(frames, t[:, j], style, color=colour,
+                              label=f"{labels[j]} {label}")
+                ax2.plot(frames, t[:, 2], style, color="k", label=f"{labels[2]} {label}")
             ax2.set_ylabel("t_Z (cm)")
             ax2.legend(loc="upper right", fontsize=7)
         else:
             for j in range(values.shape[1]):
                 axes.plot(frames, values[:, j], lw=1, label=labels[j])
-            if name == "rotation.png" and smoothed is not None:
+            for label, rotation, _, style in others if name == "rotation.png" else ():
                 for j in range(4):
-                    axes.plot(frames, smoothed.rotation[:, j], ":", color=f"C{j}",
-                              label=f"{labels[j]} smoothed")
+                    axes.plot(frames, rotation[:, j], style, color=f"C{j}",
+                              label=f"{labels[j]} {label}")
         axes.set_title(title, fontsize=10)
         axes.set_xlabel("frame")
         if values.shape[1] <= 8:
-            axes.legend(loc="upper left", fontsize=7, ncol=2 if smoothed is not None else 1)
+            axes.legend(loc="upper left", fontsize=7, ncol=1 + len(others))
         axes.grid(alpha=0.3)
         fig.tight_layout()
         path = folder / name
@@ -462,10 +471,12 @@ class AttachOutcome:
 
 def run_attach(ekf_path, outlines_path, model_path, output, *, model_frame: int | None = None,
                mesh_path=None, max_distance_mm: float = 30.0, samples: int = 48,
-               progress: bool = True, smoothed: bool = False) -> AttachOutcome:
+               progress: bool = True, smoothed: bool = False,
+               lagged: bool = False) -> AttachOutcome:
     """Attachment points (§5.3) from the EKF's motion (its smoothed track
-    with ``smoothed``), the head outlines and the warped model; writes a
-    ``.ply`` point cloud (head frame) and optionally the strip mesh."""
+    with ``smoothed``, its fixed-lag track with ``lagged``), the head
+    outlines and the warped model; writes a ``.ply`` point cloud (head
+    frame) and optionally the strip mesh."""
     from hiatrack.head.attach import attachment_mesh, attachment_points
     from hiatrack.head.shape import HeadMesh
     from hiatrack.io.ekf_h5 import read_ekf
@@ -473,10 +484,13 @@ def run_attach(ekf_path, outlines_path, model_path, output, *, model_frame: int 
     from hiatrack.io.tracks_csv import read_outlines_csv
     from hiatrack.sfm.ekf import STATUS_DIVERGED
 
+    if smoothed and lagged:
+        raise HiatrackError("give --smoothed or --lagged, not both")
     ekf = read_ekf(ekf_path)
     try:
-        rotation, translation = ekf.smoothed_tracks() if smoothed else (ekf.rotation,
-                                                                        ekf.translation)
+        rotation, translation = (ekf.smoothed_tracks() if smoothed else
+                                 ekf.lagged_tracks() if lagged else
+                                 (ekf.rotation, ekf.translation))
     except HiatrackError as exc:
         raise HiatrackError(f"{ekf_path}: {exc}") from None
     outlines = read_outlines_csv(outlines_path)
@@ -486,7 +500,7 @@ def run_attach(ekf_path, outlines_path, model_path, output, *, model_frame: int 
         frame = int(model.attrs.get("frame", -1))
         if frame < 0 or frame not in set(ekf.frames.tolist()):
             frame = int(ekf.frames[0])
-    R_m, t_m = ekf.pose(frame, smoothed)
+    R_m, t_m = ekf.pose(frame, smoothed, lagged)
     if not (np.all(np.isfinite(R_m)) and np.all(np.isfinite(t_m))):
         raise HiatrackError(f"{ekf_path}: no EKF pose at the model's frame {frame}")
     # the model is in the camera frame of its (frontal) frame: into the head frame

@@ -23,6 +23,8 @@
 | ``/smoothed_translation`` | (T, 3) float64, mm | extension, ``--smooth`` only: smoothed ``t`` |
 | ``/smoothed_rotation`` | (T, 4) float64 | extension, the same: its quaternions ``(w, x, y, z)`` |
 | ``/smoothed_points_head`` | (N, 3) float64, mm | extension, the same: structure (NaN: left out) |
+| ``/lagged_translation`` | (T, 3) float64, mm | extension, ``--lag L`` only: fixed-lag ``t`` |
+| ``/lagged_rotation`` | (T, 4) float64 | extension, the same: its quaternions ``(w, x, y, z)`` |
 
 ``/velocity`` holds the velocity of the rotation centre (mm/frame) and the
 angular velocity ``Ω`` (rad/frame) of the constant-velocity model.
@@ -32,6 +34,11 @@ feature's first image position (ideal pixels; NaN before it is seen).
 (:mod:`hiatrack.sfm.smooth`) in the same head frame and conventions as
 ``/translation``, ``/rotation`` and ``/points_head``, which stay the
 filter's; root attribute ``smoothed_message`` says how it ended.
+``/lagged_*`` hold the fixed-lag smoothed poses of the recursive filter
+(``EkfConfig.lag_frames``, root attribute ``lag_frames`` = L): each frame's
+pose as the filter estimates it after frame k + L (the last L frames: after
+the last frame), in the same conventions; NaN where the filter had
+diverged.
 
 The head frame has the camera's axes at the first frame and its origin at
 the rotation centre (root attribute ``centre_camera``, mm, in the first
@@ -83,10 +90,12 @@ class EkfFile:
     smoothed_translation: np.ndarray | None = None
     smoothed_rotation: np.ndarray | None = None
     smoothed_points_head: np.ndarray | None = None
+    lagged_translation: np.ndarray | None = None
+    lagged_rotation: np.ndarray | None = None
 
-    def pose(self, frame: int, smoothed: bool = False):
+    def pose(self, frame: int, smoothed: bool = False, lagged: bool = False):
         """``(R, t)`` head -> camera at a frame number (of the smoothed
-        track with ``smoothed``)."""
+        track with ``smoothed``, of the fixed-lag one with ``lagged``)."""
         from hiatrack.geometry import quaternion_to_matrix
 
         rows = np.flatnonzero(self.frames == frame)
@@ -94,6 +103,11 @@ class EkfFile:
             raise HiatrackError(f"frame {frame} is not in the EKF result "
                                 f"({self.frames[0]}..{self.frames[-1]})")
         k = rows[0]
+        if smoothed and lagged:
+            raise HiatrackError("pose: ask for the smoothed or the lagged track, not both")
+        if lagged:
+            rotation, translation = self.lagged_tracks()
+            return quaternion_to_matrix(rotation[k]), translation[k].copy()
         if smoothed:
             rotation, translation = self.smoothed_tracks()
             return quaternion_to_matrix(rotation[k]), translation[k].copy()
@@ -112,6 +126,19 @@ class EkfFile:
             why = self.attrs.get("smoothed_message", "written without --smooth")
             raise HiatrackError(f"the EKF result holds no smoothed track ({why})")
         return self.smoothed_rotation, self.smoothed_translation
+
+    def lagged_tracks(self):
+        """``(rotation (T, 4), translation (T, 3))`` of the fixed-lag
+        smoothed track.
+
+        Raises
+        ------
+        HiatrackError
+            When the file holds none (written without ``--lag``).
+        """
+        if self.lagged_rotation is None or self.lagged_translation is None:
+            raise HiatrackError("the EKF result holds no fixed-lag track (written without --lag)")
+        return self.lagged_rotation, self.lagged_translation
 
 
 def write_ekf(path: str | Path, result, feature_ids, *, focal_px: float, principal_point,
@@ -151,7 +178,8 @@ def write_ekf(path: str | Path, result, feature_ids, *, focal_px: float, princip
         "translation_state": result.translation_state, "points_head": result.points_head,
         "anchor_frame": np.asarray(result.anchor_frame, np.int64),
     }
-    for name in ("velocity", "velocity_std", "ray_offset"):
+    for name in ("velocity", "velocity_std", "ray_offset", "lagged_translation",
+                 "lagged_rotation"):
         value = getattr(result, name, None)
         if value is not None and np.any(np.isfinite(value)):
             data[name] = np.asarray(value, np.float64)
@@ -175,6 +203,8 @@ def write_ekf(path: str | Path, result, feature_ids, *, focal_px: float, princip
                 h5.attrs["config"] = config_json
             if smoothed_message is not None:
                 h5.attrs["smoothed_message"] = str(smoothed_message)
+            if "lagged_rotation" in data:
+                h5.attrs["lag_frames"] = int(result.lag_frames)
             for name, value in data.items():
                 h5.create_dataset(name, data=value)
             h5.create_dataset("feature_ids", data=np.array([str(f) for f in feature_ids],
@@ -207,7 +237,8 @@ def read_ekf(path: str | Path) -> EkfFile:
             raise HiatrackError(f"{path}: missing dataset(s) {', '.join(missing)}")
         arrays = {k: h5[k][()] for k in _ARRAYS}
         for k in ("velocity", "velocity_std", "ray_offset", "smoothed_translation",
-                  "smoothed_rotation", "smoothed_points_head"):
+                  "smoothed_rotation", "smoothed_points_head", "lagged_translation",
+                  "lagged_rotation"):
             if k in h5:
                 arrays[k] = h5[k][()]
         ids = tuple(k.decode() if isinstance(k, bytes) else str(k)

@@ -4,8 +4,9 @@
 The pure procedural form — :func:`predict`, :func:`update` (Joseph-form
 covariance, missing measurements by leaving their rows out), :func:`fold`
 (Euler increments into the global quaternion, reset to zero),
-:func:`anchor` (features first seen after the start) — and a thin stateful
-:class:`HeadEkf` that calls them; :func:`run_filter` runs a whole sequence
+:func:`anchor` (features first seen after the start), :func:`push_lag` and
+:func:`pop_lag` (fixed-lag smoothing by state augmentation) — and a thin
+stateful :class:`HeadEkf` that calls them; :func:`run_filter` runs a whole sequence
 and returns an :class:`EkfResult` with a status per frame: divergence is a
 result, not an exception.
 
@@ -13,6 +14,8 @@ References
 ----------
 A. Azarbayejani and A. Pentland, "Recursive estimation of motion,
 structure, and focal length", IEEE PAMI 17(6), 1995.
+B. D. O. Anderson and J. B. Moore, *Optimal Filtering* (1979), §7.3:
+fixed-lag smoothing by state augmentation.
 D. M. Gavrila, dissertation (1996), §5.2 and §5.4.
 """
 
@@ -41,6 +44,9 @@ from hiatrack.sfm.model import (
 
 #: Per-frame status codes of :class:`EkfResult` (``/status`` in ekf.h5).
 STATUS_OK, STATUS_PREDICTED, STATUS_DIVERGED, STATUS_START = 0, 1, 2, 3
+#: Pose states copied into each lag slot (:func:`push_lag`): ``(t_X, t_Y,
+#: t_Z β, ω_X, ω_Y, ω_Z)``, the first six of eq. 5.4.
+N_LAG = 6
 #: Motion models of :class:`EkfConfig`.
 MOTION_MODELS = ("identity", "velocity")
 STATUS_NAMES = {STATUS_OK: "updated", STATUS_PREDICTED: "predicted only (too few features)",
@@ -124,6 +130,14 @@ class EkfConfig:
         measurements persistently worse). 0 turns this test off.
     min_features : int
         Frames measuring fewer features are predicted only.
+    lag_frames : int
+        Extension: fixed-lag smoothing. 0 (default): off. ``L > 0``: the
+        state also carries the pose states of the last ``L`` frames (6
+        each, :func:`push_lag`), which every later update corrects through
+        their covariance with the current state, so each frame's pose is
+        also estimated from the ``L`` frames after it
+        (:attr:`EkfResult.lagged_rotation`). The filter's own estimates
+        are unchanged.
     """
 
     focal_px: float
@@ -153,6 +167,7 @@ class EkfConfig:
     nis_window: int = 10
     nis_window_limit: float = 3.0
     min_features: int = 3
+    lag_frames: int = 0
 
     def __post_init__(self):
         checks = [("focal_px", self.focal_px > 0), ("fixed_depth_mm", self.fixed_depth_mm > 0),
@@ -171,7 +186,8 @@ class EkfConfig:
                   ("diverge_frames", self.diverge_frames >= 1),
                   ("nis_window", self.nis_window >= 0),
                   ("nis_window_limit", self.nis_window_limit > 0),
-                  ("min_features", self.min_features >= 1)]
+                  ("min_features", self.min_features >= 1),
+                  ("lag_frames", self.lag_frames >= 0)]
         for name, ok in checks:
             if not ok:
                 raise HiatrackError(f"head EKF: bad {name} = {getattr(self, name)!r}")
@@ -469,6 +485,94 @@ def anchor(state: EkfState, model: MeasurementModel, features: np.ndarray, uv: n
                                                                 anchor_t=aT)
 
 
+def push_lag(state: EkfState) -> EkfState:
+    """Fixed-lag smoothing by state augmentation (Anderson & Moore §7.3):
+    append a copy of the pose states ``x[:N_LAG]`` (``t_X, t_Y, t_Z β,
+    ω``) with their covariance and cross-covariance.
+
+    The copy has identity dynamics and no process noise, and no
+    measurement depends on it (its Jacobian columns are zero), so
+    :func:`predict` and :func:`update` leave the other states' estimates
+    as they would be without it; every later update corrects the copy
+    through its covariance with the measured states: it becomes the
+    estimate of this frame's pose given the later frames too. Call it
+    after the update and fold (its ``ω`` is then the error of ``q``, and
+    the frame's rotation is ``E(ω_copy) R(q)`` with this ``q``, which the
+    caller keeps, :func:`lagged_pose`).
+
+    Parameters
+    ----------
+    state : EkfState
+
+    Returns
+    -------
+    EkfState
+        ``N_LAG`` states longer, the copy last.
+    """
+    x, P = state.x, state.P
+    n = len(x)
+    x2 = np.concatenate([x, x[:N_LAG]])
+    P2 = np.empty((n + N_LAG, n + N_LAG))
+    P2[:n, :n] = P
+    P2[:n, n:] = P[:, :N_LAG]
+    P2[n:, :n] = P[:N_LAG]
+    P2[n:, n:] = P[:N_LAG, :N_LAG]
+    return EkfState(x2, P2, state.q.copy())
+
+
+def pop_lag(state: EkfState, n_core: int) -> tuple[EkfState, np.ndarray]:
+    """Remove the oldest lag slot (the ``N_LAG`` states at ``n_core``, right
+    after the filter's own states) and return its values.
+
+    Parameters
+    ----------
+    state : EkfState
+        With at least one slot (:func:`push_lag`).
+    n_core : int
+        Length of the filter's own state (without slots).
+
+    Returns
+    -------
+    state : EkfState
+        Without that slot (the marginal of the rest).
+    values : (N_LAG,) float64
+        Its ``(t_X, t_Y, t_Z β, ω_X, ω_Y, ω_Z)``.
+    """
+    x, P = state.x, state.P
+    if len(x) < n_core + N_LAG:
+        raise HiatrackError("head EKF: no lag slot to remove")
+    keep = np.r_[0:n_core, n_core + N_LAG:len(x)]
+    values = x[n_core:n_core + N_LAG].copy()
+    return EkfState(x[keep], P[np.ix_(keep, keep)], state.q.copy()), values
+
+
+def lagged_pose(values: np.ndarray, q: np.ndarray, beta: float) -> tuple[np.ndarray, np.ndarray]:
+    """A lag slot's pose.
+
+    Parameters
+    ----------
+    values : (N_LAG,) float
+        The slot (:func:`pop_lag`).
+    q : (4,) float
+        The global quaternion of its frame (when it was pushed).
+    beta : float
+        β to turn ``t_Z β`` into ``t_Z`` (the current estimate).
+
+    Returns
+    -------
+    q : (4,) float64
+        ``E(ω) R(q)`` as a unit quaternion (sign kept near ``q``).
+    t : (3,) float64, mm
+        ``(t_X, t_Y, t_Z)``.
+    """
+    values = np.asarray(values, np.float64)
+    q = np.asarray(q, np.float64)
+    q_out = matrix_to_quaternion(euler_to_matrix(values[W_X:W_Z + 1]) @ quaternion_to_matrix(q))
+    if q_out @ q < 0:
+        q_out = -q_out
+    return q_out, np.array([values[T_X], values[T_Y], values[T_ZB] / beta])
+
+
 def initial_state(uv_first: np.ndarray, seen: np.ndarray, config: EkfConfig):
     """Initial state, covariance and model from the first frame.
 
@@ -543,6 +647,10 @@ class HeadEkf:
         self.model = model
         self.config = config
         self.fixed = np.asarray(fixed, bool)
+        #: Length of the filter's own state; lag slots follow it.
+        self.n_core = len(state.x)
+        #: The global quaternion of each lag slot's frame, oldest first.
+        self.lag_quaternions: list[np.ndarray] = []
 
     @classmethod
     def start(cls, uv_first, seen, config: EkfConfig) -> HeadEkf:
@@ -573,6 +681,30 @@ class HeadEkf:
         """Predict, then update with the measured ``features``."""
         self.predict()
         return self.update(z_uv, features)
+
+    def fold(self) -> None:
+        """Fold ``ω`` into the quaternion (:func:`fold`; :meth:`update` does
+        it, a frame that is predicted only needs it)."""
+        self.state = fold(self.state)
+
+    def push_lag(self) -> None:
+        """Start a lag slot for the current frame (:func:`push_lag`)."""
+        self.state = push_lag(self.state)
+        self.lag_quaternions.append(self.state.q.copy())
+
+    def pop_lag(self) -> tuple[np.ndarray, np.ndarray]:
+        """Remove the oldest lag slot; returns its pose ``(q, t)``
+        (:func:`pop_lag`, :func:`lagged_pose`)."""
+        self.state, values = pop_lag(self.state, self.n_core)
+        return lagged_pose(values, self.lag_quaternions.pop(0), self.state.x[BETA])
+
+    def lagged_poses(self, state: EkfState | None = None) -> list[tuple[np.ndarray, np.ndarray]]:
+        """The pose ``(q, t)`` of every lag slot, oldest first, in ``state``
+        (default the current one; e.g. the state before an update that
+        diverged), without removing them."""
+        s = self.state if state is None else state
+        return [lagged_pose(s.x[self.n_core + N_LAG * i:self.n_core + N_LAG * (i + 1)], q,
+                            s.x[BETA]) for i, q in enumerate(self.lag_quaternions)]
 
     def points_object(self) -> np.ndarray:
         """(N, 3) structure in the object frame (A&P coordinates), mm."""
@@ -627,6 +759,13 @@ class EkfResult:
     ray_offset : (T, N, 2) float64, px, or None
         ``ray_offsets`` only: the estimated ``(δu, δv)`` of each feature's
         anchor image position (NaN before it is anchored).
+    lagged_translation, lagged_rotation : (T, 3), (T, 4) float64, or None
+        ``lag_frames = L > 0`` only: the fixed-lag smoothed pose of each
+        frame, in the conventions of ``translation`` and ``rotation``: its
+        estimate after frame ``k + L`` (the last ``L`` frames: after the last
+        frame; NaN where the filter had diverged).
+    lag_frames : int
+        That ``L`` (0: none).
     """
 
     frames: np.ndarray
@@ -647,6 +786,9 @@ class EkfResult:
     velocity: np.ndarray | None = None
     velocity_std: np.ndarray | None = None
     ray_offset: np.ndarray | None = None
+    lagged_translation: np.ndarray | None = None
+    lagged_rotation: np.ndarray | None = None
+    lag_frames: int = 0
 
     @property
     def residual_px(self) -> np.ndarray:
@@ -691,7 +833,8 @@ def run_filter(uv: np.ndarray, frames: np.ndarray, config: EkfConfig,
         ("translation", (T, 3)), ("rotation", (T, 4)), ("beta", (T,)), ("alpha", (T, n)),
         ("residual", (T, n, 2)), ("std", (T, n_state)), ("nis", (T,)),
         ("tstate", (T, 3)), ("depth", (T, n)), ("velocity", (T, 6)),
-        ("velocity_std", (T, 6)), ("ray_offset", (T, n, 2)))}
+        ("velocity_std", (T, 6)), ("ray_offset", (T, n, 2)), ("lag_translation", (T, 3)),
+        ("lag_rotation", (T, 4)))}
     status = np.full(T, STATUS_DIVERGED, np.int8)
     anchored = seen[0].copy()
     anchor_frame = np.where(anchored, 0, -1).astype(np.int64)
@@ -723,7 +866,24 @@ def run_filter(uv: np.ndarray, frames: np.ndarray, config: EkfConfig,
                                             s.x[o:o + 2 * n].reshape(n, 2), np.nan)
         status[k] = code
 
+    lag = config.lag_frames
+    lag_rows = []  # the row of each lag slot, oldest first
+
+    def record_lagged(row, pose, beta):
+        q, t_ap = pose
+        out["lag_rotation"][row] = q
+        out["lag_translation"][row] = centre + t_ap + np.array([0.0, 0.0, 1.0 / beta])
+
+    def push_lag(k):
+        if lag:
+            filt.push_lag()
+            lag_rows.append(k)
+            if len(lag_rows) > lag:
+                record_lagged(lag_rows.pop(0), filt.pop_lag(), filt.state.x[BETA])
+
     record(0, STATUS_START)
+    push_lag(0)
+    lag_state = None  # the state the remaining slots are read from (None: the last)
     out["residual"][0][seen[0]] = 0.0
     if progress is not None:
         progress()
@@ -731,6 +891,7 @@ def run_filter(uv: np.ndarray, frames: np.ndarray, config: EkfConfig,
         filt.predict()
         measured = np.flatnonzero(seen[k] & anchored)
         code = STATUS_PREDICTED
+        before = filt.state
         if len(measured) >= config.min_features:
             info = filt.update(uv[k, measured], measured)
             code = STATUS_OK
@@ -749,9 +910,12 @@ def run_filter(uv: np.ndarray, frames: np.ndarray, config: EkfConfig,
                        f"{config.nis_window} updates (> {config.nis_window_limit:g}): locked "
                        f"on a wrong solution (e.g. depth-reversed)?")
                 message = f"diverged at frame {int(frames[k])}: {why}"
+                lag_state = before
                 break
             out["residual"][k, measured] = info.residual
             out["nis"][k] = info.nis
+        else:
+            filt.fold()  # the predicted increment (``Ω`` with constant velocity)
         new = np.flatnonzero(seen[k] & ~anchored)
         if len(new):
             filt.anchor(new, uv[k, new], *config.initial_depths(new))
@@ -759,11 +923,16 @@ def run_filter(uv: np.ndarray, frames: np.ndarray, config: EkfConfig,
             anchor_frame[new] = k
             out["residual"][k, new] = 0.0
         record(k, code)
+        push_lag(k)
         if progress is not None:
             progress()
     else:
         n_pred = int(np.sum(status == STATUS_PREDICTED))
         message += " filtered" + (f" ({n_pred} predicted only)" if n_pred else "")
+    if lag:
+        last = filt.state if lag_state is None else lag_state
+        for row, pose in zip(lag_rows, filt.lagged_poses(last)):
+            record_lagged(row, pose, last.x[BETA])
     pts = filt.points_object() - centre
     pts[~anchored] = np.nan
     return EkfResult(
@@ -774,4 +943,6 @@ def run_filter(uv: np.ndarray, frames: np.ndarray, config: EkfConfig,
         centre_camera=centre + np.array([0.0, 0.0, 1.0 / filt.state.x[BETA]]),
         anchor_frame=anchor_frame, message=message, velocity=out["velocity"],
         velocity_std=out["velocity_std"],
-        ray_offset=out["ray_offset"] if config.ray_offsets else None)
+        ray_offset=out["ray_offset"] if config.ray_offsets else None,
+        lagged_translation=out["lag_translation"] if lag else None,
+        lagged_rotation=out["lag_rotation"] if lag else None, lag_frames=lag)

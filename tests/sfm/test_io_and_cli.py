@@ -298,3 +298,50 @@ def test_head_ekf_smooth_written(synthetic, tmp_path, capsys):
     assert main(["head-ekf", "attach", str(plain), str(synthetic / "outlines.csv"), "m.h5",
                  "--smoothed", "-o", str(tmp_path / "p.ply")]) == 2
     assert "no smoothed track (written without --smooth)" in capsys.readouterr().err
+
+
+def test_head_ekf_lag_written(synthetic, tmp_path, capsys):
+    """``--lag L``: the fixed-lag poses go to /lagged_* with the attribute
+    ``lag_frames``, the filter's own datasets unchanged; ``pose(lagged=True)``
+    and ``attach --lagged`` read them; a file without them is refused."""
+    from hiatrack.geometry import quaternion_to_matrix, rotation_angle_deg
+
+    truth = read_head_truth(synthetic / "ground_truth" / "truth.h5")
+    base = ["head-ekf", str(synthetic / "tracks.csv"), "--focal", "1700", "--size", "760",
+            "484", "--fix-feature", "0", "--depth", "1240"]
+    out, plain = tmp_path / "ekf_l.h5", tmp_path / "ekf.h5"
+    assert main(["-q", *base, "--lag", "4", "-o", str(out), "--plot",
+                 str(tmp_path / "plots")]) == 0
+    assert main(["-q", *base, "-o", str(plain)]) == 0
+    ekf, ref = read_ekf(out), read_ekf(plain)
+    assert ekf.attrs["lag_frames"] == 4 and "lag_frames" not in ref.attrs
+    assert ref.lagged_rotation is None
+    assert ekf.lagged_rotation.shape == (21, 4) and ekf.lagged_translation.shape == (21, 3)
+    import json
+
+    assert json.loads(ekf.attrs["config"])["lag_frames"] == 4
+    np.testing.assert_allclose(ekf.rotation, ref.rotation, atol=1e-9)
+    np.testing.assert_allclose(ekf.translation, ref.translation, atol=1e-9)
+    np.testing.assert_allclose(ekf.lagged_rotation[-1], ekf.rotation[-1], atol=1e-12)
+    R_true = quaternion_to_matrix(truth.rotation) @ quaternion_to_matrix(truth.rotation[0]).T
+    err_f = rotation_angle_deg(R_true, quaternion_to_matrix(ekf.rotation))
+    err_l = rotation_angle_deg(R_true, quaternion_to_matrix(ekf.lagged_rotation))
+    assert np.sqrt(np.mean(err_l ** 2)) < np.sqrt(np.mean(err_f ** 2))
+    R, t = ekf.pose(int(ekf.frames[5]), lagged=True)
+    np.testing.assert_allclose(t, ekf.lagged_translation[5])
+    np.testing.assert_allclose(R, quaternion_to_matrix(ekf.lagged_rotation[5]))
+    with pytest.raises(HiatrackError, match="no fixed-lag track"):
+        ref.pose(int(ekf.frames[5]), lagged=True)
+    with pytest.raises(HiatrackError, match="not both"):
+        ekf.pose(int(ekf.frames[5]), smoothed=True, lagged=True)
+    assert (tmp_path / "plots" / "rotation.png").stat().st_size > 0
+    model = tmp_path / "model.h5"
+    assert main(["-q", "head-ekf", "warp", str(synthetic / "frontal_landmarks.csv"),
+                 "--focal", "1700", "--size", "760", "484", "--depth", "1300",
+                 "-o", str(model)]) == 0
+    capsys.readouterr()
+    for path, rc in ((out, 0), (plain, 2)):
+        assert main(["-q", "head-ekf", "attach", str(path), str(synthetic / "outlines.csv"),
+                     str(model), "--lagged", "-o", str(tmp_path / "p.ply")]) == rc
+    assert "no fixed-lag track (written without --lag)" in capsys.readouterr().err
+    assert main([*base, "--lag", "-1", "-o", str(tmp_path / "x.h5")]) == 2
