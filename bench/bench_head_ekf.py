@@ -1,8 +1,9 @@
 """``make bench``: milliseconds per head-EKF step (predict + update, eq.
 5.1-5.4, Joseph form) for N = 10, 30, 100 features, plain EKF and the
 iterated EKF with 3 updates (the ``hiatrack head-ekf`` default), the latter
-with the ray-offset extension (``--ray-offsets``: 7 + 3N states), the
-batch smoothing of the IEKF-3's track (``--smooth``, seconds for the whole
+with the ray-offset extension (``--ray-offsets``: 7 + 3N states) and
+that with fixed-lag smoothing (``--lag 10``: 60 more states), the batch
+smoothing of the IEKF-3's track (``--smooth``, seconds for the whole
 sequence), and for comparison one batch bundle adjustment of the same 30
 frames (``scipy.optimize.least_squares``), issue 9.
 
@@ -48,7 +49,8 @@ def main(argv=None) -> int:
 
     print(f"head EKF, {args.frames} frames, best of {args.repeat}")
     print(f"{'N':>4} {'state':>5} {'EKF ms/step':>11} {'IEKF-3 ms/step':>14} "
-          f"{'+ray offsets':>12} {'smooth s':>8} {'BA s (30 frames)':>16} {'BA / EKF run':>12}")
+          f"{'+ray offsets':>12} {'+lag 10':>8} {'smooth s':>8} {'BA s (30 frames)':>16} "
+          f"{'BA / EKF run':>12}")
     # warm-up (imports, first calls into LAPACK) outside the timings
     uv, depth, *_ = scene(10, args.frames, np.random.default_rng(0))
     run_filter(uv, np.arange(args.frames), EkfConfig(focal_px=1700.0, fixed_feature=0,
@@ -57,17 +59,17 @@ def main(argv=None) -> int:
         rng = np.random.default_rng(n)
         uv, depth, R, t, pts = scene(n, args.frames, rng)
         times, results = {}, {}
-        for it, offsets in ((1, False), (3, False), (3, True)):
+        for it, offsets, lag in ((1, False, 0), (3, False, 0), (3, True, 0), (3, True, 10)):
             cfg = EkfConfig(focal_px=1700.0, fixed_feature=0, fixed_depth_mm=float(depth[0]),
                             init_depth_mm=1250.0, centre_depth_mm=1300.0, sigma_px=0.6,
-                            iterations=it, ray_offsets=offsets)
+                            iterations=it, ray_offsets=offsets, lag_frames=lag)
             best = np.inf
             for _ in range(args.repeat):
                 t0 = time.perf_counter()
-                results[it, offsets] = run_filter(uv, np.arange(args.frames), cfg)
+                results[it, offsets, lag] = run_filter(uv, np.arange(args.frames), cfg)
                 best = min(best, time.perf_counter() - t0)
-            times[it, offsets] = best
-        res = results[3, False]
+            times[it, offsets, lag] = best
+        res = results[3, False, 0]
         smooth = np.inf
         for _ in range(args.repeat):
             t0 = time.perf_counter()
@@ -82,8 +84,9 @@ def main(argv=None) -> int:
                       cam0 + rng.normal(0, 3, cam0.shape))
         ba = time.perf_counter() - t0
         per = {k: 1e3 * v / (args.frames - 1) for k, v in times.items()}
-        print(f"{n:4d} {7 + n:5d} {per[1, False]:11.3f} {per[3, False]:14.3f} "
-              f"{per[3, True]:12.3f} {smooth:8.2f} {ba:16.2f} {ba / times[1, False]:11.0f}x")
+        print(f"{n:4d} {7 + n:5d} {per[1, False, 0]:11.3f} {per[3, False, 0]:14.3f} "
+              f"{per[3, True, 0]:12.3f} {per[3, True, 10]:8.3f} {smooth:8.2f} {ba:16.2f} "
+              f"{ba / times[1, False, 0]:11.0f}x")
     return 0
 
 

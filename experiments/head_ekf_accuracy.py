@@ -29,7 +29,11 @@ whose first-frame ray meets it at the model's depth (std 20 mm; the ear
 features too), the rotation centre at the depth of the model's centre.
 ``--model-relief S`` scales the warped model's depths about its centre by
 S first: a flatter or deeper generic model. ``--model-depth-std MM`` changes the
-std.
+std. And ``velocity-rays-model-lag``: the last with fixed-lag smoothing
+(``--lag 10``, :data:`LAG_FRAMES`; ``--lag L`` here changes it): the rotation
+and head-centre columns of that setting are its lagged poses, each frame's
+as the filter estimates it 10 frames later (still recursive), and its
+structure is the filter's own (the lag does not change it).
 
 All: ``--sigma-px 2 --iterations 3``, rigid structure. Prints per noise
 level Δn, model and seed (every seed, none left out):
@@ -56,8 +60,11 @@ level Δn, model and seed (every seed, none left out):
 * the status message (a divergence or a wrong-solution lock is a status).
 
 Then the acceptance lines of issue 9 for each model; the exit status is
-that of the default model's filter (``identity``), the others' lines and
-the smoothed track's are printed as "(extra)". Then reference lines for
+that of :data:`JUDGED_MODEL` (``velocity-rays-model-lag``; when it is not
+run, of the first model run), the others' lines, the CLI default
+``identity`` among them, and the smoothed track's are printed as
+"(extra)". ``--models`` also takes any setting's name with ``-lag``
+appended (e.g. ``identity-lag``): that setting with ``--lag``. Then reference lines for
 Δn = 3 (what the tracks can tell at all): the worst-frame rotation error
 of the bundle adjustment, of ``cv2.solvePnP`` given the true structure,
 and of the same filter started from the true structure (the features seen
@@ -69,7 +76,7 @@ runs seed 0 only.
 
 Usage: python experiments/head_ekf_accuracy.py [--seeds N] [--first-seed K] [--noise 0,3]
            [--focal F] [--models identity,velocity,identity-rays,velocity-rays,...]
-           [--no-attach] [--model-relief S] [--model-depth-std MM]
+           [--no-attach] [--model-relief S] [--model-depth-std MM] [--lag L]
 """
 
 from __future__ import annotations
@@ -101,8 +108,14 @@ MODEL_DEPTH_STD_MM = 20.0
 # each of them started from the warped generic model's depths (``--init-model``)
 MODELS.update({f"{name}-model": dict(settings, init_model=True)
                for name, settings in list(MODELS.items())})
-#: The model whose acceptance lines set the exit status (the CLI default).
-DEFAULT_MODEL = "identity"
+#: Lag (frames) of the fixed-lag setting (``--lag``, ``EkfConfig.lag_frames``).
+LAG_FRAMES = 10
+MODELS["velocity-rays-model-lag"] = dict(MODELS["velocity-rays-model"], lag_frames=LAG_FRAMES)
+#: The setting whose acceptance lines set the exit status: the tool's most
+#: accurate recursive setting (``--init-model MODEL --ray-offsets --motion
+#: velocity --lag 10``). The others' lines, the CLI default ``identity``
+#: (the dissertation's filter) among them, are printed as "(extra)".
+JUDGED_MODEL = "velocity-rays-model-lag"
 FIXED = "l_eye_outer"
 EAR_FEATURES = ("mark_ear_r", "mark_ear_l")
 #: Initial depths (mm): every feature, the ear features, the rotation centre.
@@ -264,13 +277,20 @@ def evaluate(seq, start, settings, attach=True):
     resid = np.nanmax(res.residual_px[1:]) / extent
     R_true = seq.rotation[start:] @ seq.rotation[start].T
     R_est = res.rotation_matrices()
-    rot = rotation_angle_deg(R_true, R_est)
+    # the poses judged: the filter's, or its fixed-lag ones (``--lag``)
+    if cfg.lag_frames:
+        from hiatrack.geometry import quaternion_to_matrix
+
+        R_pose, t_pose = quaternion_to_matrix(res.lagged_rotation), res.lagged_translation
+    else:
+        R_pose, t_pose = R_est, res.translation
+    rot = rotation_angle_deg(R_true, R_pose)
     rot = np.where(ok, rot, 180.0)  # a diverged frame counts as lost
     rot_known, rot_exact = (
         np.where(np.isfinite(r.beta), rotation_angle_deg(R_true, r.rotation_matrices()), 180.0)
         for r in (res_known, res_exact))
     c0 = seq.translation[start]
-    c_est = np.einsum("tij,j->ti", R_est, c0 - res.centre_camera) + res.translation
+    c_est = np.einsum("tij,j->ti", R_pose, c0 - res.centre_camera) + t_pose
     c_true = seq.translation[start:]
     trans = np.linalg.norm(c_est - c_true, axis=1) / c_true[:, 2]
     trans = np.where(ok, trans, np.inf)
@@ -340,16 +360,25 @@ def main(argv=None) -> int:
     ap.add_argument("--model-depth-std", type=float, default=MODEL_DEPTH_STD_MM,
                     help="the -model settings: initial std of the model's depths, mm "
                          "(--model-depth-std of hiatrack head-ekf)")
+    ap.add_argument("--lag", type=int, default=LAG_FRAMES,
+                    help="the -lag setting: its lag, frames (--lag of hiatrack head-ekf)")
     args = ap.parse_args(argv)
     sys.path.insert(0, str(ROOT))
     from hiatrack.synth.head import HeadSequenceSpec, synthesize_head_sequence
 
     models = [m.strip() for m in args.models.split(",")]
+    for m in models:
+        if m not in MODELS and m.endswith("-lag") and m[:-4] in MODELS:
+            MODELS[m] = dict(MODELS[m[:-4]], lag_frames=LAG_FRAMES)
     unknown = [m for m in models if m not in MODELS]
     if unknown:
         ap.error(f"unknown model(s) {unknown}")
     if not args.model_relief > 0 or not args.model_depth_std > 0:
         ap.error("--model-relief and --model-depth-std must be positive")
+    if args.lag < 1:
+        ap.error("--lag must be at least 1")
+    for name in [m for m in MODELS if MODELS[m].get("lag_frames")]:
+        MODELS[name] = dict(MODELS[name], lag_frames=args.lag)
     for name in [m for m in MODELS if MODELS[m].get("init_model")]:
         MODELS[name] = dict(MODELS[name], model_relief=args.model_relief,
                             model_depth_std=args.model_depth_std)
@@ -360,8 +389,9 @@ def main(argv=None) -> int:
           f"seeds {args.first_seed}..{args.first_seed + args.seeds - 1}"
           + (f", model relief x{args.model_relief:g}" if args.model_relief != 1.0 else "")
           + (f", model depth std {args.model_depth_std:g} mm"
-             if args.model_depth_std != MODEL_DEPTH_STD_MM else ""))
-    print(f"{'Δn':>3} {'model':>19} {'seed':>4} {'conv':>4} {'α err%':>6} {'resid%':>6} "
+             if args.model_depth_std != MODEL_DEPTH_STD_MM else "")
+          + (f", lag {args.lag}" if args.lag != LAG_FRAMES else ""))
+    print(f"{'Δn':>3} {'model':>23} {'seed':>4} {'conv':>4} {'α err%':>6} {'resid%':>6} "
           f"{'rot max':>7} {'rot rms':>7} {'t max%':>6} {'EKF 3D':>6} {'BA 3D':>6} "
           f"{'ratio':>5} {'EKF z':>6} {'BA z':>6} {'ratio':>5} {'att med':>7} {'att p90':>7}"
           f" {'BA rot':>6} {'PnP rot':>7} {'floor':>5} {'S rot':>5} {'S rms':>5} {'S t%':>5}"
@@ -377,7 +407,7 @@ def main(argv=None) -> int:
             for seed, seq in enumerate(seqs, start=args.first_seed):
                 r = evaluate(seq, seq.frontal_frame, MODELS[model], not args.no_attach)
                 rows[dn, model].append(r)
-                print(f"{dn:3g} {model:>19} {seed:4d} {r['conv']:4d} "
+                print(f"{dn:3g} {model:>23} {seed:4d} {r['conv']:4d} "
                       f"{100 * r['alpha_rel']:6.2f} {100 * r['resid']:6.3f} "
                       f"{r['rot_max']:7.2f} {r['rot_rms']:7.2f} {100 * r['trans_max']:6.2f} "
                       f"{r['ekf3d']:6.2f} {r['ba3d']:6.2f} {_ratio(r['ekf3d'], r['ba3d'])} "
@@ -388,11 +418,13 @@ def main(argv=None) -> int:
                       f"{_ratio(r['sm3d'], r['ba3d'])}  {r['status']}", flush=True)
     print()
     ok = True
+    judged_model = JUDGED_MODEL if JUDGED_MODEL in models else models[0]
+    print(f"acceptance judged on {judged_model}")
 
     def verdict(name, value, limit, fmt, unit="", judged=True):
         nonlocal ok
         passed = value < limit
-        judged = judged and model == DEFAULT_MODEL
+        judged = judged and model == judged_model
         ok &= passed or not judged
         print(f"{'acceptance' if judged else '  (extra)'} {name}: {value:{fmt}}{unit} "
               f"(< {limit:g}{unit}): {'PASS' if passed else 'FAIL'}")

@@ -229,3 +229,8 @@ def test_predicted_only_frame_keeps_the_constant_velocity_turn():
     assert err[21] < 0.6
     lagged = rotation_angle_deg(R_true, quaternion_to_matrix(res.lagged_rotation))
     assert lagged[20] <= err[20] + 0.05
+
+
+def test_lag_frames_is_checked():
+    with pytest.raises(HiatrackError, match="lag_frames"):
+        EkfConfig(focal_px=1700.0, fixed_feature=0, fixed_depth_mm=1300.0, lag_frames=-1)
