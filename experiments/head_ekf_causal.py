@@ -211,14 +211,17 @@ def causal_errors(seq, start, sigma_px, depth_std, init_velocity_std, sigma_acce
 
 def ekf_errors(seq, start, model="identity"):
     """(T,) rotation error (degrees) of the EKF with ``model``'s settings of
-    ``experiments/head_ekf_accuracy.py`` on the same tracks."""
-    from hiatrack.geometry import rotation_angle_deg
+    ``experiments/head_ekf_accuracy.py`` on the same tracks (its lagged
+    poses for a ``-lag`` setting)."""
+    from hiatrack.geometry import quaternion_to_matrix, rotation_angle_deg
     from hiatrack.sfm.ekf import run_filter
 
     res = run_filter(seq.uv[start:] - seq.spec.principal_point,
                      np.arange(start, seq.n_frames), experiment_config(seq, start, MODELS[model]))
     R_true = seq.rotation[start:] @ seq.rotation[start].T
-    err = rotation_angle_deg(R_true, res.rotation_matrices())
+    R = res.rotation_matrices() if res.lagged_rotation is None \
+        else quaternion_to_matrix(res.lagged_rotation)
+    err = rotation_angle_deg(R_true, R)
     return np.where(np.isfinite(res.beta), err, 180.0)
 
 
