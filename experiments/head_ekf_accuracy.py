@@ -111,6 +111,20 @@ MODELS.update({f"{name}-model": dict(settings, init_model=True)
 #: Lag (frames) of the fixed-lag setting (``--lag``, ``EkfConfig.lag_frames``).
 LAG_FRAMES = 10
 MODELS["velocity-rays-model-lag"] = dict(MODELS["velocity-rays-model"], lag_frames=LAG_FRAMES)
+
+
+def setting(name, lag=LAG_FRAMES):
+    """The settings of ``name``: one of :data:`MODELS`, or any of them with
+    ``-lag`` appended (that setting with ``lag_frames = lag``); ``None`` for
+    an unknown name."""
+    if name in MODELS:
+        return dict(MODELS[name], lag_frames=lag) if MODELS[name].get("lag_frames") \
+            else MODELS[name]
+    if name.endswith("-lag") and name[:-4] in MODELS:
+        return dict(MODELS[name[:-4]], lag_frames=lag)
+    return None
+
+
 #: The setting whose acceptance lines set the exit status: the tool's most
 #: accurate recursive setting (``--init-model MODEL --ray-offsets --motion
 #: velocity --lag 10``). The others' lines, the CLI default ``identity``
@@ -254,6 +268,7 @@ def evaluate(seq, start, settings, attach=True):
     # motion estimate is worth without the structure to learn.
     first = np.all(np.isfinite(uv[0]), axis=1)
     known = dataclasses.replace(cfg, alpha_std_mm=TRUE_DEPTH_STD_MM, feature_depth_stds_mm=(),
+                                lag_frames=0,
                                 feature_depths_mm=tuple(
         (i, float(depth_true[i])) for i in np.flatnonzero(first) if i != fixed))
     uv_first = np.where(first[None, :, None], uv, np.nan)
@@ -367,18 +382,15 @@ def main(argv=None) -> int:
     from hiatrack.synth.head import HeadSequenceSpec, synthesize_head_sequence
 
     models = [m.strip() for m in args.models.split(",")]
-    for m in models:
-        if m not in MODELS and m.endswith("-lag") and m[:-4] in MODELS:
-            MODELS[m] = dict(MODELS[m[:-4]], lag_frames=LAG_FRAMES)
-    unknown = [m for m in models if m not in MODELS]
-    if unknown:
-        ap.error(f"unknown model(s) {unknown}")
-    if not args.model_relief > 0 or not args.model_depth_std > 0:
-        ap.error("--model-relief and --model-depth-std must be positive")
     if args.lag < 1:
         ap.error("--lag must be at least 1")
-    for name in [m for m in MODELS if MODELS[m].get("lag_frames")]:
-        MODELS[name] = dict(MODELS[name], lag_frames=args.lag)
+    unknown = [m for m in models if setting(m) is None]
+    if unknown:
+        ap.error(f"unknown model(s) {unknown}")
+    for m in models:
+        MODELS[m] = setting(m, args.lag)
+    if not args.model_relief > 0 or not args.model_depth_std > 0:
+        ap.error("--model-relief and --model-depth-std must be positive")
     for name in [m for m in MODELS if MODELS[m].get("init_model")]:
         MODELS[name] = dict(MODELS[name], model_relief=args.model_relief,
                             model_depth_std=args.model_depth_std)

@@ -39,7 +39,11 @@ settings). About 15-30 s per seed.
 Usage: python experiments/head_ekf_causal.py [--seeds N] [--depth-std MM]
            [--init-velocity-std DEG] [--sigma-accel DEG] [--true-depths]
            [--prior random-walk [--sigma-rotation DEG] [--sigma-translation MM]]
-           [--sigma-px PX] [--ekf-model identity|velocity|identity-rays|velocity-rays]
+           [--sigma-px PX] [--ekf-model SETTING]
+
+``--ekf-model`` takes any setting of ``head_ekf_accuracy.py`` (``identity``,
+``velocity-rays-model``, ..., and any of them with ``-lag``: its lagged
+poses, ``--lag 10``).
 
 The identity EKF's priors (docs/head_ekf.md): ``--prior random-walk
 --sigma-px 2 --depth-std 100``.
@@ -63,6 +67,7 @@ from head_ekf_accuracy import (  # noqa: E402
     INIT_DEPTH_MM,
     MODELS,
     experiment_config,
+    setting,
 )
 
 #: Frames after the start that the printout tells apart (the turn's start,
@@ -217,7 +222,7 @@ def ekf_errors(seq, start, model="identity"):
     from hiatrack.sfm.ekf import run_filter
 
     res = run_filter(seq.uv[start:] - seq.spec.principal_point,
-                     np.arange(start, seq.n_frames), experiment_config(seq, start, MODELS[model]))
+                     np.arange(start, seq.n_frames), experiment_config(seq, start, setting(model)))
     R_true = seq.rotation[start:] @ seq.rotation[start].T
     R = res.rotation_matrices() if res.lagged_rotation is None \
         else quaternion_to_matrix(res.lagged_rotation)
@@ -242,7 +247,13 @@ def main(argv=None) -> int:
                     help="random-walk prior: std of a step, deg per frame")
     ap.add_argument("--sigma-translation", type=float, default=1.0,
                     help="random-walk prior: std of the centre's step, mm per frame")
-    ap.add_argument("--ekf-model", choices=tuple(MODELS), default="identity",
+    def ekf_setting(name):
+        if setting(name) is None:
+            raise argparse.ArgumentTypeError(f"unknown setting {name!r} (one of "
+                                             f"{', '.join(MODELS)}, or one with -lag)")
+        return name
+
+    ap.add_argument("--ekf-model", type=ekf_setting, default="identity",
                     help="the EKF printed beside the re-solve (head_ekf_accuracy.py's settings)")
     ap.add_argument("--sigma-px", type=float, default=None,
                     help="measurement std, px (default Δn/sqrt(3), the noise's)")

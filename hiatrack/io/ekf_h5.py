@@ -37,8 +37,9 @@ filter's; root attribute ``smoothed_message`` says how it ended.
 ``/lagged_*`` hold the fixed-lag smoothed poses of the recursive filter
 (``EkfConfig.lag_frames``, root attribute ``lag_frames`` = L): each frame's
 pose as the filter estimates it after frame k + L (the last L frames: after
-the last frame), in the same conventions; NaN where the filter had
-diverged.
+the last frame), in the same conventions; in a run that diverged at frame
+d, the frames from d - L on as estimated after frame d - 1, and NaN from d
+on.
 
 The head frame has the camera's axes at the first frame and its origin at
 the rotation centre (root attribute ``centre_camera``, mm, in the first

@@ -763,7 +763,8 @@ class EkfResult:
         ``lag_frames = L > 0`` only: the fixed-lag smoothed pose of each
         frame, in the conventions of ``translation`` and ``rotation``: its
         estimate after frame ``k + L`` (the last ``L`` frames: after the last
-        frame; NaN where the filter had diverged).
+        frame; in a run that diverges at frame ``d``, the frames from
+        ``d - L`` on: after frame ``d - 1``, and NaN from ``d`` on).
     lag_frames : int
         That ``L`` (0: none).
     """

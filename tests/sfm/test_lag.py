@@ -234,3 +234,25 @@ def test_predicted_only_frame_keeps_the_constant_velocity_turn():
 def test_lag_frames_is_checked():
     with pytest.raises(HiatrackError, match="lag_frames"):
         EkfConfig(focal_px=1700.0, fixed_feature=0, fixed_depth_mm=1300.0, lag_frames=-1)
+
+
+@pytest.mark.parametrize("lag", [1, 4])
+def test_lagged_pose_is_the_estimate_after_frame_k_plus_lag(lag):
+    """The order of update, fold, anchor and slot in :func:`run_filter`:
+    frame k's lagged pose is the one that a run cut after frame k + L
+    gives it (with a lag long enough to keep every frame), on a sequence
+    with features anchored later and a predicted-only frame."""
+    seq, start, uv, cfg, _ = _head_case(1, frames=61)
+    uv = uv.copy()
+    uv[12, 3:] = np.nan  # three features: predicted only with min_features 4
+    cfg = dataclasses.replace(cfg, min_features=4)
+    T = len(uv)
+    res = run_filter(uv, np.arange(T), dataclasses.replace(cfg, lag_frames=lag))
+    assert res.status[12] == STATUS_PREDICTED
+    assert np.any(res.anchor_frame > 0)
+    for k in range(0, T - lag, 3):
+        cut = run_filter(uv[:k + lag + 1], np.arange(k + lag + 1),
+                         dataclasses.replace(cfg, lag_frames=T))
+        np.testing.assert_allclose(res.lagged_rotation[k], cut.lagged_rotation[k], atol=1e-10)
+        np.testing.assert_allclose(res.lagged_translation[k], cut.lagged_translation[k],
+                                   atol=1e-8)
