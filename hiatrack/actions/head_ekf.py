@@ -329,7 +329,7 @@ def plot_figures(folder: str | Path, result, feature_ids, residual_px, size,
     others = []
     if smoothed is not None:
         others.append(("smoothed", smoothed.rotation, smoothed.translation, ":"))
-    if getattr(result, "lagged_rotation", None) is not None:
+    if result.lagged_rotation is not None:
         others.append((f"lag {result.lag_frames}", result.lagged_rotation,
                        result.lagged_translation, "-."))
     specs = [
